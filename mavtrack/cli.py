@@ -34,6 +34,8 @@ def _scenario(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from .evaluation.compare import compare, comparison_json, format_comparison
 
+    if args.sweep is not None:
+        return _sweep(args)
     reports: list[dict[str, object]] = []
     for file in args.files:
         comparison = compare(load_scenario(file, args.set), args.runs, args.seed)
@@ -44,6 +46,26 @@ def _compare(args: argparse.Namespace) -> int:
 
             for path in write_comparison_figures(comparison, args.plots):
                 print(f"wrote {path}")
+    if args.json is not None:
+        _write_json(args.json, reports)
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .evaluation.compare import compare
+    from .evaluation.sweep import format_sweep, parse_sweep, sweep_json
+
+    if args.plots is not None:
+        raise ValueError("--plots with --sweep: run compare with --set for each value's figures")
+    sweep = parse_sweep(args.sweep)  # a ValueError says what is wrong with it
+    reports: list[dict[str, object]] = []
+    for file in args.files:
+        comparisons = [
+            compare(load_scenario(file, [*args.set, sweep.override(v)]), args.runs, args.seed)
+            for v in sweep.values
+        ]
+        print(format_sweep(sweep, comparisons), end="\n\n", flush=True)
+        reports += sweep_json(sweep, comparisons)
     if args.json is not None:
         _write_json(args.json, reports)
     return 0
@@ -206,6 +228,11 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument("--seed", type=int, default=1, help="base seed (default 1)")
     co.add_argument("--json", type=Path, help="write one object per scenario and method here")
     co.add_argument("--plots", type=Path, help="write PNG figures into DIR/SCENARIO/")
+    co.add_argument(
+        "--sweep",
+        metavar="KEY=V1,V2,...",
+        help="run everything once per value of one setting (as --set), a summary per value",
+    )
     _add_set(co)
     co.set_defaults(func=_compare)
 

@@ -194,20 +194,47 @@ def format_comparison(comp: Comparison) -> str:
                 f"on {_share(avg.inside['all'])} of steps ({inside}); median {median}"
             )
     lines += ["", f"summary: {comp.cfg.name}, {comp.runs} runs, seed {comp.seed}"]
-    lines.append(
-        f"{'method':<7} {'total before':>12} {'total after':>11} "
-        f"{'eff. pos/vel before':>19} {'eff. pos/vel after':>18} {'NEES in':>7} {'NIS in':>6}"
-    )
+    lines += summary_lines(comp, reports)
+    return "\n".join(lines)
+
+
+SUMMARY_HEADER = (
+    f"{'method':<7} {'total before':>12} {'total after':>11} {'detected':>8} "
+    f"{'eff. pos/vel before':>19} {'eff. pos/vel after':>18} {'NEES in':>7} {'NIS in':>6}"
+)
+
+
+def summary_lines(
+    comp: Comparison, reports: dict[str, dict[str, Any]] | None = None, prefix: str = ""
+) -> list[str]:
+    """The summary table: a header, then a line per method, each after ``prefix``.
+
+    Columns: median total convergence before and after the turn (s from the start), median
+    delay from the turn's start to its detection (s), efficiency (RMSE / bound) of position
+    and velocity before and after, and the share of steps whose average NEES and NIS are
+    inside their 95% bands.
+    """
+    if reports is None:
+        reports = {name: method_json(comp, name) for name in comp.methods}
+    lines = [" " * len(prefix) + SUMMARY_HEADER]
     for name, report in reports.items():
         eff = report["efficiency"]
         before = eff.get("before", {})
         after = eff.get("after", {})
         m = comp.methods[name]
         lines.append(
-            f"{name:<7} {_median_s(report, 'before'):>12} {_median_s(report, 'after'):>11} "
+            f"{prefix}{name:<7} {_median_s(report, 'before'):>12} "
+            f"{_median_s(report, 'after'):>11} {_delay_s(report):>8} "
             f"{_ratio(before.get('position')) + ' / ' + _ratio(before.get('velocity')):>19} "
             f"{_ratio(after.get('position')) + ' / ' + _ratio(after.get('velocity')):>18} "
             f"{_share(m.consistency.nees.inside['all']):>7} "
             f"{_share(m.consistency.nis.inside['all']):>6}"
         )
-    return "\n".join(lines)
+    return lines
+
+
+def _delay_s(report: dict[str, Any]) -> str:
+    if "during" not in report["maneuver_flags"]:
+        return "-"  # no maneuver in the scenario
+    v = report["maneuver_flags"]["detection_delay_s"]["median_s"]
+    return "never" if v is None else f"{v:.0f}"

@@ -8,7 +8,7 @@ The JSON shape (stable, read by other tools)::
           "paper_s": float|null}}},
      "rmse": {"time_s": [...], "position_m": [...], "velocity_mps": [...],
               "mean": {"before"|"during"|"after": {"position_m": float, "velocity_mps": float}}},
-     "maneuver_flags": {"before"|"during"|"after": float (fraction of steps flagged),
+     "maneuver_flags": {"before"|"during"|"after": float|null (share of steps flagged),
                         "detection_delay_s": {"median_s", "p10_s", "p90_s", "converged_fraction"}}}
 """
 
@@ -52,8 +52,9 @@ def to_json(result: ScenarioResult) -> dict[str, Any]:
         }
         for phase, m in result.phases.items()
     }
-    flags: dict[str, Any] = {
-        phase: float(np.mean(result.filtered.maneuver[:, m])) for phase, m in result.phases.items()
+    flags: dict[str, Any] = {  # None for a phase with no step (a run that ends in the turn)
+        phase: float(np.mean(result.filtered.maneuver[:, m])) if m.any() else None
+        for phase, m in result.phases.items()
     }
     flags["detection_delay_s"] = asdict(summarize(detection_delays_s(result)))
     return {
@@ -96,8 +97,9 @@ def format_table(report: dict[str, Any]) -> str:
     for phase, m in report["rmse"]["mean"].items():
         pos = "-" if m["position_m"] is None else f"{m['position_m']:.1f}"
         vel = "-" if m["velocity_mps"] is None else f"{m['velocity_mps']:.2f}"
-        flagged = report["maneuver_flags"][phase]
-        lines.append(f"{phase:<8} position {pos:>9}  velocity {vel:>8}  flagged {flagged:>6.1%}")
+        share = report["maneuver_flags"][phase]
+        flagged = "-" if share is None else f"{share:.1%}"
+        lines.append(f"{phase:<8} position {pos:>9}  velocity {vel:>8}  flagged {flagged:>6}")
     delay = report["maneuver_flags"]["detection_delay_s"]
     if delay["converged_fraction"] > 0:
         lines.append(

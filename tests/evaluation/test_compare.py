@@ -14,7 +14,7 @@ from mavtrack.evaluation.compare import compare, comparison_json, efficiency, fo
 from mavtrack.evaluation.consistency import band, consistency
 from mavtrack.evaluation.crb import posterior_crb, true_transition
 from mavtrack.evaluation.montecarlo import run_scenario
-from mavtrack.evaluation.report import to_json
+from mavtrack.evaluation.report import format_table, to_json
 from mavtrack.filter.initiation import two_point
 from mavtrack.filter.turn import turn_transition
 from sim.scenario import truth
@@ -132,3 +132,13 @@ def test_cli_compare_writes_a_list_per_scenario_and_method(
         ("scenario6_observer_turn", "imm"),
     ]
     assert all(d["runs"] == 2 for d in data)
+
+
+def test_a_run_that_ends_in_the_turn_gives_strict_json(scenario2: ScenarioConfig) -> None:
+    """No step after the turn: that phase's numbers are null, never NaN (which is not JSON)."""
+    result = run_scenario(short(scenario2, 320.0), 2, 1)
+    report = to_json(result)
+    assert report["maneuver_flags"]["after"] is None
+    assert report["maneuver_flags"]["during"] is not None
+    json.dumps(report, allow_nan=False)
+    assert "flagged      -" in format_table(report)
