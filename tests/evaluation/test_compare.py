@@ -10,7 +10,14 @@ import pytest
 
 from mavtrack.cli import main
 from mavtrack.config import ScenarioConfig, load_scenario
-from mavtrack.evaluation.compare import compare, comparison_json, efficiency, format_comparison
+from mavtrack.evaluation.compare import (
+    Comparison,
+    compare,
+    comparison_json,
+    efficiency,
+    format_comparison,
+    method_json,
+)
 from mavtrack.evaluation.consistency import band, consistency
 from mavtrack.evaluation.crb import posterior_crb, true_transition
 from mavtrack.evaluation.montecarlo import run_scenario
@@ -142,3 +149,32 @@ def test_a_run_that_ends_in_the_turn_gives_strict_json(scenario2: ScenarioConfig
     assert report["maneuver_flags"]["during"] is not None
     json.dumps(report, allow_nan=False)
     assert "flagged      -" in format_table(report)
+
+
+def test_imm_follows_the_turn_and_its_straight_leg_price_is_the_switching_prior(
+    scenario2: ScenarioConfig,
+) -> None:
+    """After the turn the IMM is far closer than the paper's Q x 10; before it, what it pays for
+    being ready to turn falls with the prior time between turns, while detection barely slows
+    (the README's sweep, on 20 runs)."""
+
+    def run(sojourn_s: float) -> Comparison:
+        imm = scenario2.filter.imm.model_copy(update={"sojourn_cv_s": sojourn_s})
+        cfg = short(scenario2, 420.0)
+        return compare(
+            cfg.model_copy(update={"filter": cfg.filter.model_copy(update={"imm": imm})}), 20, 1
+        )
+
+    textbook, rare = run(120.0), run(12000.0)
+    reports = {name: method_json(textbook, name) for name in ("paper", "imm")}
+    after = {name: r["rmse"]["mean"]["after"]["velocity_mps"] for name, r in reports.items()}
+    assert after["imm"] < after["paper"] / 5
+    before = [
+        method_json(c, "imm")["rmse"]["mean"]["before"]["velocity_mps"] for c in (textbook, rare)
+    ]
+    assert before[1] < 0.7 * before[0]
+    delays = [
+        method_json(c, "imm")["maneuver_flags"]["detection_delay_s"]["median_s"]
+        for c in (textbook, rare)
+    ]
+    assert delays[0] <= delays[1] <= delays[0] + 2.0
