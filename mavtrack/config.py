@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .filter import FilterParams, ImmParams
 
@@ -93,6 +93,21 @@ class ImmConfig(_Model):
     turn_sigma_w_mps2: float = Field(default=1.0, ge=0, description="turning modes' plant noise")
     sojourn_cv_s: float = Field(default=120.0, gt=0, description="mean time flying straight")
     sojourn_turn_s: float = Field(default=30.0, gt=0, description="mean time in a turn")
+    modes: tuple[Literal["cv", "right", "left", "maneuver"], ...] = Field(
+        default=("cv", "right", "left"), description="'cv' first, then the maneuvering modes"
+    )
+    maneuver_sigma_w_mps2: float = Field(
+        default=10.0, ge=0, description="the 'maneuver' mode's plant noise"
+    )
+
+    @field_validator("modes")
+    @classmethod
+    def _cv_first_each_once(cls, modes: tuple[str, ...]) -> tuple[str, ...]:
+        if len(modes) < 2 or modes[0] != "cv" or len(set(modes)) != len(modes):
+            raise ValueError(
+                "'cv' first, then one or more of 'right', 'left', 'maneuver', each once"
+            )
+        return modes
 
 
 class FilterConfig(_Model):
@@ -215,6 +230,8 @@ def _describe(err: ValidationError, model: type[BaseModel]) -> str:
         loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
         if e["type"] == "extra_forbidden":
             lines.append(f"{loc}: unknown key{_suggest(e['loc'], model)}")
+        elif isinstance(e.get("input"), dict):  # a whole table: the message says what is wrong
+            lines.append(f"{loc}: {e['msg']}")
         else:
             lines.append(f"{loc}: {e['msg']} (got {e.get('input')!r})")
     return "; ".join(lines)

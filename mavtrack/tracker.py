@@ -43,7 +43,7 @@ class TrackOutput:
     accepted: bool
     gated: bool
     update_count: int  # measurements fused so far, initiation included
-    mode_probabilities: tuple[float, ...] = ()  # the IMM's [cv, right, left]; () for "paper"
+    mode_probabilities: tuple[float, ...] = ()  # the IMM's, in its modes' order; () for "paper"
 
 
 @dataclass(frozen=True)

@@ -82,6 +82,24 @@ def test_unreadable_and_invalid_toml(tmp_path: Path) -> None:
         load(bad, ScenarioConfig)
 
 
+def test_imm_modes_are_checked_and_reach_the_filter() -> None:
+    path = CONFIG_DIR / "scenario2.toml"
+    cfg = load_scenario(path, ['filter.imm.modes=["cv", "maneuver"]'])
+    assert cfg.filter.imm_params().modes == ("cv", "maneuver")
+    assert load_scenario(path).filter.imm_params().modes == ("cv", "right", "left")
+    with pytest.raises(ConfigError, match=r"filter\.imm\.modes: Value error, 'cv' first"):
+        load_scenario(path, ['filter.imm.modes=["left", "cv"]'])
+    with pytest.raises(ConfigError, match=r"filter\.imm\.modes\.1: Input should be 'cv'"):
+        load_scenario(path, ['filter.imm.modes=["cv", "up"]'])
+
+
+def test_a_table_level_error_does_not_repeat_the_table(tmp_path: Path) -> None:
+    path = write_variant(tmp_path, "start_s = 300.0", "start_s = 900.0")
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    assert "(got" not in str(info.value) and len(str(info.value)) < 300
+
+
 def test_models_are_frozen(scenario2: ScenarioConfig) -> None:
     with pytest.raises(Exception, match="frozen"):
         scenario2.sensor.range_sigma_m = 5.0  # type: ignore[misc]

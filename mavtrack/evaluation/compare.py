@@ -23,7 +23,7 @@ import numpy as np
 from sim.scenario import monte_carlo
 
 from ..config import ScenarioConfig
-from ..filter import MODES, run, run_imm
+from ..filter import run, run_imm
 from .consistency import Average, Consistency, consistency
 from .convergence import Array
 from .crb import Bound, posterior_crb
@@ -38,7 +38,8 @@ class MethodRun:
     method: str
     result: ScenarioResult  # with the covariances stored
     consistency: Consistency
-    mode_probabilities: Array | None  # (N, T, 3) [cv, right, left] for the IMM, else None
+    mode_probabilities: Array | None  # (N, T, M) for the IMM, else None
+    mode_names: tuple[str, ...] = ()  # the IMM's modes, in the order of the probabilities
 
 
 @dataclass(frozen=True)
@@ -66,16 +67,18 @@ def compare(
     out: dict[str, MethodRun] = {}
     for method in methods:
         modes: Array | None = None
+        names: tuple[str, ...] = ()
         if method == "imm":
-            imm = run_imm(*args, cfg.filter.imm_params(), store_covariance=True)
-            filtered, modes = imm.batch, imm.mode_probabilities
+            imm_params = cfg.filter.imm_params()
+            imm = run_imm(*args, imm_params, store_covariance=True)
+            filtered, modes, names = imm.batch, imm.mode_probabilities, imm_params.modes
         else:
             filtered = run(*args, cfg.filter.params(), store_covariance=True)
         method_cfg = cfg.model_copy(
             update={"filter": cfg.filter.model_copy(update={"method": method})}
         )
         result = evaluate(method_cfg, seed, data, filtered)
-        out[method] = MethodRun(method, result, consistency(result), modes)
+        out[method] = MethodRun(method, result, consistency(result), modes, names)
     return Comparison(
         cfg, seed, posterior_crb(cfg), posterior_crb(cfg, cfg.filter.sigma_w_mps2), out
     )
@@ -120,7 +123,7 @@ def method_json(comp: Comparison, method: str) -> dict[str, Any]:
     modes = None
     if m.mode_probabilities is not None:
         mean = np.mean(m.mode_probabilities, axis=0)
-        modes = {name: _series(mean[:, i]) for i, name in enumerate(MODES)}
+        modes = {name: _series(mean[:, i]) for i, name in enumerate(m.mode_names)}
     return {
         **to_json(m.result),
         "method": method,

@@ -23,7 +23,6 @@ import numpy as np
 
 from sim.scenario import target_mover
 
-from ..filter import MODES
 from .compare import Comparison
 from .montecarlo import rmse_over_time
 from .plots import write_figures
@@ -119,7 +118,7 @@ def _modes(fig: Any, comp: Comparison) -> None:
     t = comp.bound.time_s
     if imm is not None and imm.mode_probabilities is not None:
         mu = imm.mode_probabilities
-        for i, name in enumerate(MODES):
+        for i, name in enumerate(imm.mode_names):
             ax.plot(t, np.mean(mu[..., i], axis=0), linewidth=1.2, label=f"P({name}), mean")
         turning = np.mean(mu[..., 0] < 0.5, axis=0)
         ax.fill_between(

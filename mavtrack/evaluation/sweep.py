@@ -3,7 +3,8 @@
 ``--sweep filter.imm.sojourn_cv_s=120,1200,12000`` reruns :func:`.compare.compare` with the
 setting overridden by each value in turn (as ``--set`` would) and the same seed, so the
 measurements are the same at every value and only the filters differ. The values are a TOML
-array's elements without the brackets: numbers, booleans or quoted strings.
+array's elements without the brackets: numbers, booleans, quoted strings or lists of them
+(``filter.imm.modes=["cv","right","left"],["cv","right","left","maneuver"]``).
 """
 
 from __future__ import annotations
@@ -41,8 +42,12 @@ def parse_sweep(text: str) -> Sweep:
     if not values:
         raise ValueError(f"--sweep {key}: no values")
     for v in values:
-        if isinstance(v, (list, dict)):
-            raise ValueError(f"--sweep {key}: each value must be a number, boolean or string")
+        if isinstance(v, dict) or (
+            isinstance(v, list) and any(isinstance(e, (list, dict)) for e in v)
+        ):
+            raise ValueError(
+                f"--sweep {key}: each value must be a number, boolean, string or a list of them"
+            )
     return Sweep(key, tuple(values))
 
 
@@ -51,10 +56,14 @@ def _toml_literal(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_literal(v) for v in value) + "]"
     return repr(value)
 
 
 def _label(value: Any) -> str:
+    if isinstance(value, list):
+        return ",".join(_label(v) for v in value)
     return value if isinstance(value, str) else _toml_literal(value)
 
 

@@ -1,12 +1,17 @@
-"""The interacting multiple model (IMM) estimator: a straight mode and two turning modes.
+"""The interacting multiple model (IMM) estimator: a straight mode and maneuvering modes.
 
 Blom and Bar-Shalom's IMM (IEEE TAC 33(8), 1988; Bar-Shalom, Li and Kirubarajan, *Estimation
-with Applications to Tracking and Navigation*, 2001, section 11.6.6) with three modes:
+with Applications to Tracking and Navigation*, 2001, section 11.6.6) over a set of modes, by
+default ``cv``, ``right``, ``left``:
 
 - ``cv``: the paper's nearly-constant-velocity model (22)-(30), the same F, b and Q with the
-  paper's ``sigma_w``: on a straight leg the IMM runs the paper's filter;
+  paper's ``sigma_w``: on a straight leg the IMM runs the paper's filter; always the first mode;
 - ``right``, ``left``: coordinated turns at the rate ``+turn_rate`` (clockwise) and
-  ``-turn_rate`` (:mod:`mavtrack.filter.turn`), with their own white acceleration.
+  ``-turn_rate`` (:mod:`mavtrack.filter.turn`), with their own white acceleration;
+- ``maneuver`` (optional): the paper's model with a large white acceleration in every
+  direction, for what no turning mode models: a climb or dive, a change of speed, a turn at a
+  rate far from the nominal one (the classic second mode of a two-model IMM, Bar-Shalom et al.
+  section 11.7).
 
 The modes switch as a continuous-time Markov chain: mode i is left at the rate 1 / sojourn_i,
 evenly to the other modes, so the switching matrix ``Pi(dt) = expm(G dt)`` follows a variable
@@ -41,9 +46,10 @@ from .models import Array, BoolArray, observer_control, process_noise
 from .params import FilterParams
 from .turn import turn_transition
 
-MODES = ("cv", "right", "left")
-CV = 0
-N_MODES = len(MODES)
+MODE_KINDS = ("cv", "right", "left", "maneuver")  # every mode there is
+MODES = ("cv", "right", "left")  # the default set
+MAX_MODES = len(MODE_KINDS)  # what MAVTRACK_TRACK_ESTIMATE.mode_probability holds
+CV = 0  # the straight mode is always the first
 
 
 @dataclass(frozen=True)
@@ -62,8 +68,13 @@ class ImmParams:
         noise at 0.5 to 1 times such unmodelled acceleration; 1 m/s^2 covers a rate error of
         0.15 deg/s at 400 m/s and of 0.4 deg/s at 150 m/s.
     sojourn_cv_s, sojourn_turn_s: mean time in each mode (Bar-Shalom's ``tau = T / (1 - p_ii)``):
-        straight legs of minutes (120 s), turns of tens of seconds (30 s, a standard-rate
-        quarter circle). The track starts at the chain's stationary probabilities.
+        straight legs of minutes (120 s), turns and maneuvers of tens of seconds (30 s, a
+        standard-rate quarter circle). The track starts at the chain's stationary probabilities.
+    modes: which modes, in this order (the order of every reported probability): ``cv`` first,
+        then any of ``right``, ``left``, ``maneuver``, each once.
+    maneuver_sigma_w_mps2: the ``maneuver`` mode's white acceleration, 1 sigma per axis:
+        10 m/s^2, Bar-Shalom's 0.5 times the largest acceleration (section 6.2.2) for a 2 g
+        maneuver (the paper's 3 deg/s turn at 400 m/s is 21 m/s^2).
     """
 
     base: FilterParams = field(default_factory=FilterParams)
@@ -71,28 +82,62 @@ class ImmParams:
     turn_sigma_w_mps2: float = 1.0
     sojourn_cv_s: float = 120.0
     sojourn_turn_s: float = 30.0
+    modes: tuple[str, ...] = MODES
+    maneuver_sigma_w_mps2: float = 10.0
 
     def __post_init__(self) -> None:
-        if self.turn_sigma_w_mps2 < 0 or not np.isfinite(self.turn_sigma_w_mps2):
-            raise ValueError(
-                f"turn_sigma_w_mps2 must be finite and >= 0, got {self.turn_sigma_w_mps2}"
-            )
+        for name in ("turn_sigma_w_mps2", "maneuver_sigma_w_mps2"):
+            value = getattr(self, name)
+            if value < 0 or not np.isfinite(value):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
         for name in ("turn_rate_dps", "sojourn_cv_s", "sojourn_turn_s"):
             value = getattr(self, name)
             if not (value > 0 and np.isfinite(value)):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
+        modes = tuple(self.modes)
+        unknown = [m for m in modes if m not in MODE_KINDS]
+        if unknown or len(set(modes)) != len(modes) or len(modes) < 2 or modes[0] != "cv":
+            raise ValueError(
+                f"modes must be 'cv' then one or more of {list(MODE_KINDS[1:])}, each once; "
+                f"got {list(modes)}"
+            )
+        object.__setattr__(self, "modes", modes)  # a list from a config file: hashable now
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.modes)
 
     @property
     def turn_rates_rps(self) -> Array:
-        """Each mode's turn rate (rad/s, clockwise positive): cv, right, left."""
+        """Each mode's turn rate (rad/s, clockwise positive), in the order of ``modes``."""
         w = float(np.radians(self.turn_rate_dps))
-        return np.array([0.0, w, -w])
+        rate = {"cv": 0.0, "right": w, "left": -w, "maneuver": 0.0}
+        return np.array([rate[m] for m in self.modes])
+
+    @property
+    def sigmas_w_mps2(self) -> Array:
+        """Each mode's white acceleration (m/s^2, 1 sigma per axis)."""
+        sigma = {
+            "cv": self.base.sigma_w_mps2,
+            "right": self.turn_sigma_w_mps2,
+            "left": self.turn_sigma_w_mps2,
+            "maneuver": self.maneuver_sigma_w_mps2,
+        }
+        return np.array([sigma[m] for m in self.modes])
+
+    @property
+    def sojourns_s(self) -> Array:
+        """Each mode's mean sojourn (s): straight legs, then turns and maneuvers."""
+        return np.array(
+            [self.sojourn_cv_s if m == "cv" else self.sojourn_turn_s for m in self.modes]
+        )
 
     @property
     def generator(self) -> Array:
         """G of the mode chain: mode i is left at 1 / sojourn_i, evenly to the others."""
-        exit_rate = 1.0 / np.array([self.sojourn_cv_s, self.sojourn_turn_s, self.sojourn_turn_s])
-        g = np.repeat((exit_rate / (N_MODES - 1))[:, None], N_MODES, axis=1)
+        n = self.n_modes
+        exit_rate = 1.0 / self.sojourns_s
+        g = np.repeat((exit_rate / (n - 1))[:, None], n, axis=1)
         np.fill_diagonal(g, -exit_rate)
         return g
 
@@ -105,14 +150,13 @@ class ImmParams:
     @property
     def stationary(self) -> Array:
         """The chain's stationary probabilities (G^T pi = 0): here proportional to sojourn."""
-        tau = np.array([self.sojourn_cv_s, self.sojourn_turn_s, self.sojourn_turn_s])
+        tau = self.sojourns_s
         return np.asarray(tau / tau.sum(), dtype=np.float64)
 
     def transitions(self, dt_s: float) -> tuple[Array, Array]:
-        """Each mode's F (3, 6, 6) and Q (3, 6, 6) over ``dt_s``."""
+        """Each mode's F (M, 6, 6) and Q (M, 6, 6) over ``dt_s``."""
         f = np.stack([turn_transition(dt_s, float(w)) for w in self.turn_rates_rps])
-        sigmas = (self.base.sigma_w_mps2, self.turn_sigma_w_mps2, self.turn_sigma_w_mps2)
-        q = np.stack([process_noise(dt_s, s) for s in sigmas])
+        q = np.stack([process_noise(dt_s, float(s)) for s in self.sigmas_w_mps2])
         return f, q
 
     def models(self, dt_s: float) -> tuple[Array, Array, Array]:
@@ -151,9 +195,9 @@ def _expm(a: Array) -> Array:
 class ImmState(NamedTuple):
     x: Array  # (..., 6) combined estimate [vx, vy, vz, Rx, Ry, Rz], m/s and m, ENU
     p: Array  # (..., 6, 6) combined covariance
-    mode_x: Array  # (..., 3, 6) mode-conditioned estimates, in the order of MODES
-    mode_p: Array  # (..., 3, 6, 6)
-    mode_probabilities: Array  # (..., 3) [cv, right, left]
+    mode_x: Array  # (..., M, 6) mode-conditioned estimates, in the order of params.modes
+    mode_p: Array  # (..., M, 6, 6)
+    mode_probabilities: Array  # (..., M)
     window: maneuver.Window  # the paper's sliding window on the IMM's NIS
     gate_open: BoolArray  # (...) the window declared a maneuver after the last update
 
@@ -163,23 +207,23 @@ class ImmReport(NamedTuple):
 
     nis: Array  # NIS of the mode-mixed predicted measurement (3 dof when consistent)
     statistic: Array  # the window's sum after this step
-    maneuver: BoolArray  # a turning mode is more probable than the straight one
+    maneuver: BoolArray  # the straight mode has less than half the probability
     accepted: BoolArray
     gated: BoolArray  # NIS above the gate while the window had not opened it
     q_scale: Array  # always 1: the IMM never inflates Q
-    mode_probabilities: Array  # (..., 3) [cv, right, left] after this step
+    mode_probabilities: Array  # (..., M) in the order of params.modes, after this step
     gate_open: BoolArray  # the window declares a maneuver: the gate is open for the next step
 
 
 def imm_start(x: Array, p: Array, params: ImmParams) -> ImmState:
     """State right after initiation: every mode at the initial estimate, mu stationary."""
-    shape = x.shape[:-1]
+    shape, n = x.shape[:-1], params.n_modes
     return ImmState(
         x,
         p,
-        np.repeat(x[..., None, :], N_MODES, axis=-2),
-        np.repeat(p[..., None, :, :], N_MODES, axis=-3),
-        np.broadcast_to(params.stationary, (*shape, N_MODES)).copy(),
+        np.repeat(x[..., None, :], n, axis=-2),
+        np.repeat(p[..., None, :, :], n, axis=-3),
+        np.broadcast_to(params.stationary, (*shape, n)).copy(),
         maneuver.empty_window(params.base.window, shape),
         np.zeros(shape, dtype=bool),
     )

@@ -11,13 +11,13 @@ from typing import NamedTuple
 import numpy as np
 
 from .batch import BatchResult, initiate
-from .imm import N_MODES, ImmParams, ImmState, imm_start, imm_step
+from .imm import ImmParams, ImmState, imm_start, imm_step
 from .models import MEAS_DIM, STATE_DIM, Array
 
 
 class ImmBatchResult(NamedTuple):
     batch: BatchResult  # the same arrays as the paper's filter gives; maneuver: turn mode likelier
-    mode_probabilities: Array  # (N, T, 2) [cv, turn]; NaN before the first estimate
+    mode_probabilities: Array  # (N, T, M) in the order of params.modes; NaN before the first
     gate_open: Array  # (N, T) bool: the window declared a maneuver (the gate is open)
 
 
@@ -35,7 +35,7 @@ def run_imm(
         raise ValueError(f"shapes do not match: times {times_s.shape}, z {z.shape}")
     xs = np.full((n_runs, n_steps, STATE_DIM), np.nan)
     ps = np.full((n_runs, n_steps, STATE_DIM, STATE_DIM), np.nan) if store_covariance else None
-    mus = np.full((n_runs, n_steps, N_MODES), np.nan)
+    mus = np.full((n_runs, n_steps, params.n_modes), np.nan)
     nis = np.full((n_runs, n_steps), np.nan)
     stat = np.full((n_runs, n_steps), np.nan)
     flags = {

@@ -63,7 +63,7 @@
       <field type="float" name="window_statistic">Maneuver detector's sliding-window sum of NIS; NaN if not yet defined.</field>
       <field type="uint8_t" name="status" enum="MAVTRACK_TRACK_STATUS">Track life-cycle state.</field>
       <field type="uint32_t" name="update_count">Number of measurements accepted into this track so far.</field>
-      <field type="float[4]" name="mode_probability" invalid="[NaN]">Probability of each motion model of an interacting-multiple-model filter; NaN in entries (or all entries) that are unused.</field>
+      <field type="float[4]" name="mode_probability" invalid="[NaN]">Probability of each motion model of an interacting-multiple-model filter, in the order of the tracker's [filter.imm] modes (by default cv, right, left); NaN in entries (or all entries) that are unused.</field>
     </message>
     <message id="52102" name="MAVTRACK_SERVICE_COUNTERS">
       <description>The tracker service's accounting, sent periodically: every datagram received is decoded or rejected, every frame is fused, rejected or ignored (received = fused + rejected + ignored, summed over sources). The breakdown by reason and source is in the service's JSON counters line.</description>

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mavtrack.config import TrackerConfig
+from mavtrack.filter.imm import MAX_MODES
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import Message, dialect, track_estimate
 from mavtrack.mavlink.covariance import covariance_to_upper_triangle
@@ -74,7 +75,10 @@ def estimate_message(e: Estimate) -> Message:
         window_statistic=o.statistic,
         status=int(o.status),
         update_count=o.update_count,
-        mode_probability=[*o.mode_probabilities, *[math.nan] * (4 - len(o.mode_probabilities))],
+        mode_probability=[
+            *o.mode_probabilities,
+            *[math.nan] * (MAX_MODES - len(o.mode_probabilities)),
+        ],
     )
 
 

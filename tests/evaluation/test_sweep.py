@@ -24,6 +24,9 @@ def test_parse_sweep_reads_toml_values() -> None:
     named = parse_sweep('filter.initiation="two_point","single_point"')
     assert named.override("single_point") == 'filter.initiation="single_point"'
     assert parse_sweep("a.b=true,false").override(False) == "a.b=false"
+    lists = parse_sweep('filter.imm.modes=["cv","right"],["cv","maneuver"]')
+    assert lists.values == (["cv", "right"], ["cv", "maneuver"])
+    assert lists.override(lists.values[1]) == 'filter.imm.modes=["cv", "maneuver"]'
 
 
 @pytest.mark.parametrize(
@@ -33,7 +36,9 @@ def test_parse_sweep_reads_toml_values() -> None:
         ("=1,2", "KEY=V1,V2"),
         ("filter.sigma_w_mps2=", "KEY=V1,V2"),
         ("filter.method=imm", "strings go in quotes"),
-        ("filter.window=[1],[2]", "number, boolean or string"),
+        ("filter.window=[[1]],[2]", "a list of them"),
+        ("filter.window={a=1}", "a list of them"),
+        ("filter.window=1,,2", "not TOML values"),
     ],
 )
 def test_parse_sweep_says_what_is_wrong(text: str, message: str) -> None:

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from mavtrack.config import ScenarioConfig
+from mavtrack.config import ScenarioConfig, load_scenario
 from mavtrack.evaluation.montecarlo import measurement_covariances
 from mavtrack.filter import (
     FilterParams,
@@ -22,6 +24,7 @@ from mavtrack.filter.initiation import two_point
 from mavtrack.filter.turn import turn_transition
 from sim.scenario import MonteCarloData, monte_carlo
 from sim.truth import Array
+from tests.conftest import CONFIG_DIR
 
 
 def test_turn_transition_is_the_exact_integral_and_cv_at_zero_rate() -> None:
@@ -177,3 +180,42 @@ def test_coasting_prediction_is_the_step_without_the_update(scenario2: ScenarioC
         np.trace(p_pred[:, :3, :3], axis1=1, axis2=2)
         > np.trace(state.p[:, :3, :3], axis1=1, axis2=2)
     )
+
+
+def test_the_mode_set_is_configurable_and_checked() -> None:
+    four = ImmParams(modes=("cv", "right", "left", "maneuver"))
+    assert four.n_modes == 4
+    np.testing.assert_allclose(four.turn_rates_rps, np.radians([0.0, 3.0, -3.0, 0.0]))
+    np.testing.assert_allclose(four.sigmas_w_mps2, [0.1, 1.0, 1.0, 10.0])
+    np.testing.assert_allclose(four.stationary, np.array([120.0, 30, 30, 30]) / 210)
+    np.testing.assert_allclose(four.switching(1.0).sum(axis=1), 1.0)
+    np.testing.assert_allclose(four.stationary @ four.switching(3.0), four.stationary, atol=1e-12)
+    two = ImmParams(modes=("cv", "maneuver"))  # the classic two-model IMM
+    f, q = two.transitions(1.0)
+    np.testing.assert_array_equal(f[1], transition_matrix(1.0))
+    np.testing.assert_allclose(q[1], q[0] * (10.0 / 0.1) ** 2)
+    for bad in (("right", "cv"), ("cv",), ("cv", "left", "left"), ("cv", "up")):
+        with pytest.raises(ValueError, match="modes must be 'cv' then"):
+            ImmParams(modes=bad)
+
+
+def test_the_maneuver_mode_follows_a_push_over_no_turning_mode_models() -> None:
+    """Climb at 10 deg pushed over into a 10 deg dive at 200 s (1 deg/s, 4.4 m/s^2 down): the
+    horizontal turning modes cannot follow it; the any-direction maneuver mode can."""
+    cfg = load_scenario(CONFIG_DIR / "scenario3_climb.toml", ["run.duration_s=430"])
+    d = monte_carlo(cfg, 5, 1)
+    r = measurement_covariances(d)
+    t = d.times_s
+    three = cfg.filter.imm_params()
+    four = replace(three, modes=(*three.modes, "maneuver"))
+    vz_rmse, mu = {}, {}
+    for p in (three, four):
+        out = run_imm(t, d.z, r, d.observer_enu_m, p)
+        err = out.batch.x[..., 2] - d.target_vel_enu_mps[..., 2]
+        vz_rmse[p.n_modes] = float(np.sqrt(np.mean(err[:, (t >= 225) & (t < 300)] ** 2)))
+        mu[p.n_modes] = out.mode_probabilities
+    assert vz_rmse[4] < 0.5 * vz_rmse[3]
+    push_over = (t >= 200) & (t < 225)
+    mean = mu[4][:, push_over].mean(axis=(0, 1))
+    assert mean[3] > mean[1] + mean[2]  # maneuver rather than a turn
+    assert mu[4][:, (t > 50) & (t < 190), 3].mean() < 0.05  # and not on the straight climb

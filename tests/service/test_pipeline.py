@@ -171,6 +171,21 @@ def test_the_service_runs_the_imm_too() -> None:
     assert est[-1].lat != paper[-1].lat  # a different estimator, really used
 
 
+def test_a_four_mode_imm_fills_every_probability_on_the_wire() -> None:
+    from mavtrack.config import FilterConfig, ImmConfig
+
+    modes = ("cv", "right", "left", "maneuver")
+    cfg = TrackerConfig(filter=FilterConfig(method="imm", imm=ImmConfig(modes=modes)))
+    est = [
+        m
+        for m in run(TrackerPipeline(cfg), 30, np.random.default_rng(4))
+        if m.get_type() == "MAVTRACK_TRACK_ESTIMATE"
+    ]
+    probs = np.array(est[-1].mode_probability)
+    assert np.isfinite(probs).all() and math.isclose(probs.sum(), 1.0, rel_tol=1e-5)
+    assert probs[0] == probs.max()
+
+
 def test_track_status_on_the_wire_is_the_trackers() -> None:
     """tracker.py cannot import the wire (filter <- tracker <- service), so it has its own enum."""
     from mavtrack.mavlink import TrackStatus as WireStatus

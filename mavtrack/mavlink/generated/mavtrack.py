@@ -17450,7 +17450,7 @@ class MAVLink(object):
         window_statistic          : Maneuver detector's sliding-window sum of NIS; NaN if not yet defined. (type:float)
         status                    : Track life-cycle state. (type:uint8_t, values:MAVTRACK_TRACK_STATUS)
         update_count              : Number of measurements accepted into this track so far. (type:uint32_t)
-        mode_probability          : Probability of each motion model of an interacting-multiple-model filter; NaN in entries (or all entries) that are unused. (type:float)
+        mode_probability          : Probability of each motion model of an interacting-multiple-model filter, in the order of the tracker's [filter.imm] modes (by default cv, right, left); NaN in entries (or all entries) that are unused. (type:float)
 
         """
         return MAVLink_mavtrack_track_estimate_message(time_usec, target_id, lat, lon, alt_m, vel_east_mps, vel_north_mps, vel_up_mps, speed_mps, course_rad, covariance, maneuver, nis, window_statistic, status, update_count, mode_probability)
@@ -17476,7 +17476,7 @@ class MAVLink(object):
         window_statistic          : Maneuver detector's sliding-window sum of NIS; NaN if not yet defined. (type:float)
         status                    : Track life-cycle state. (type:uint8_t, values:MAVTRACK_TRACK_STATUS)
         update_count              : Number of measurements accepted into this track so far. (type:uint32_t)
-        mode_probability          : Probability of each motion model of an interacting-multiple-model filter; NaN in entries (or all entries) that are unused. (type:float)
+        mode_probability          : Probability of each motion model of an interacting-multiple-model filter, in the order of the tracker's [filter.imm] modes (by default cv, right, left); NaN in entries (or all entries) that are unused. (type:float)
 
         """
         self.send(self.mavtrack_track_estimate_encode(time_usec, target_id, lat, lon, alt_m, vel_east_mps, vel_north_mps, vel_up_mps, speed_mps, course_rad, covariance, maneuver, nis, window_statistic, status, update_count, mode_probability), force_mavlink1=force_mavlink1)
