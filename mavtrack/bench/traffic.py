@@ -5,7 +5,7 @@ straight lines around it. Every round (``round_s`` of the UAV's clock) it sends 
 GLOBAL_POSITION_INT and then one MAVTRACK_TARGET_MEASUREMENT per target at that same instant,
 so no measurement needs its ownship extrapolated, and every track is measured every round (none
 coasts). Measurements are exact (noise-free) in the UAV's own level frame, through WGS-84
-ECEF, as ``sim.uav`` makes them: the filter sees a consistent, well-behaved world and only the
+ECEF, as ``sim.uav_plan`` makes them: the filter sees a consistent, well-behaved world and only the
 cost of the work is measured.
 """
 

@@ -23,7 +23,8 @@ from mavtrack.config import ScenarioConfig
 from mavtrack.mavlink import MAVLINK2_MAGIC, Codec, TlogReader, TlogWriter
 from mavtrack.service.udp import UdpLink
 from sim.truth_csv import read_truth_csv
-from sim.uav import GLOBAL_POSITION_INT, HEARTBEAT, UavPlan, plan, run_uav
+from sim.uav import run_uav
+from sim.uav_plan import GLOBAL_POSITION_INT, HEARTBEAT, UavPlan, plan
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEED = 100.0

@@ -23,7 +23,7 @@ from mavtrack.mavlink import TARGET_MEASUREMENT, Codec, TlogWriter
 from mavtrack.service.pipeline import TrackerPipeline
 from sim.ownship_tlog import OwnshipRecording, read_ownship_tlog
 from sim.station import Station, score
-from sim.uav import GLOBAL_POSITION_INT, UavPlan, plan
+from sim.uav_plan import GLOBAL_POSITION_INT, UavPlan, plan
 from tests.conftest import ROOT
 from tests.test_foreign_tlog import SHARED_TLOG, T0_USEC, needs_shared_tlog
 
