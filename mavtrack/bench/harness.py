@@ -19,9 +19,10 @@ from pathlib import Path
 from typing import Any
 
 from .filterstep import StepFigure, load_config, run_filter_step, scenario_inputs
+from .loopback import percentile
 from .montecarlo import MonteCarloFigure, run_monte_carlo
 from .replay import ReplayFigure, run_replay_figure, write_recording
-from .service import ServiceFigure, ServiceSizes, percentile, run_service_figure
+from .service import ServiceFigure, ServiceSizes, run_service_figure
 
 SCHEMA = "mavtrack-bench/1"
 FIGURES = ("filter_step", "monte_carlo", "service", "replay", "memory")

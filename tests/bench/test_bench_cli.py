@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from mavtrack import bench
-from mavtrack.bench.service import percentile
+from mavtrack.bench.loopback import percentile
 from mavtrack.bench.traffic import ESTIMATE_ID, MEASUREMENT_ID, make_traffic, message_id
 from mavtrack.cli import main
 from mavtrack.mavlink import Codec
