@@ -154,7 +154,15 @@ def _replay(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
-    return run_demo(args.scenario, args.speed, args.outdir, args.seed, args.ownship_tlog)
+    return run_demo(
+        args.scenario,
+        args.speed,
+        args.outdir,
+        args.seed,
+        args.ownship_tlog,
+        args.config,
+        tuple(args.set),
+    )
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -283,6 +291,14 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--seed", type=int, default=1)
     de.add_argument(
         "--ownship-tlog", type=Path, help="fly the UAV along a recorded flight (as 'mavtrack sim')"
+    )
+    de.add_argument("--config", type=Path, help="the tracker's TOML (as 'mavtrack serve --config')")
+    de.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a value of the tracker's config, e.g. filter.method='\"imm\"' (repeatable)",
     )
     de.set_defaults(func=_demo)
 

@@ -22,7 +22,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from .config import load_scenario
+from .config import TrackerConfig, from_overrides, load_scenario, load_tracker
 from .evaluation.report import format_table
 from .mavlink import TARGET_MEASUREMENT, TRACK_ESTIMATE, TlogReader
 
@@ -116,6 +116,7 @@ class DemoRun:
     duration_s: float
     name: str
     sim_args: tuple[str, ...] = ()  # more for ``mavtrack sim``, e.g. --ownship-tlog FILE
+    serve_args: tuple[str, ...] = ()  # more for ``mavtrack serve``: --config FILE, --set K=V
 
     def path(self, key: str) -> Path:
         return self.outdir / OUTPUTS[key]
@@ -138,11 +139,21 @@ def run_demo(
     outdir: Path,
     seed: int = 1,
     ownship_tlog: Path | None = None,
+    tracker_config: Path | None = None,
+    tracker_set: tuple[str, ...] = (),
 ) -> int:
+    """Run the three processes; ``tracker_config`` and ``tracker_set`` go to ``mavtrack serve``
+    as its ``--config`` and ``--set`` (``filter.method="imm"`` runs the IMM)."""
     cfg = load_scenario(scenario)  # fail early, with the config's own error, on a bad file
+    if tracker_config is not None:  # and on a bad tracker configuration
+        load_tracker(tracker_config, tracker_set)
+    else:
+        from_overrides(TrackerConfig, tracker_set)
     outdir.mkdir(parents=True, exist_ok=True)
     extra = ("--ownship-tlog", str(ownship_tlog)) if ownship_tlog is not None else ()
-    run = DemoRun(scenario, speed, seed, outdir, cfg.run.duration_s, cfg.name, extra)
+    serve_extra: tuple[str, ...] = ("--config", str(tracker_config)) if tracker_config else ()
+    serve_extra += tuple(a for kv in tracker_set for a in ("--set", kv))
+    run = DemoRun(scenario, speed, seed, outdir, cfg.run.duration_s, cfg.name, extra, serve_extra)
     for key in ("station_json", "truth"):
         run.path(key).unlink(missing_ok=True)
     procs: list[Process] = []
@@ -173,7 +184,7 @@ def _run_processes(run: DemoRun, procs: list[Process]) -> dict[str, int]:
     serve = Process(
         "serve",
         ["serve", "--in", "udpin:127.0.0.1:0", "--out", f"udpout:127.0.0.1:{station_port}",
-         "--tlog", str(p("tracker_tlog"))],
+         "--tlog", str(p("tracker_tlog")), *run.serve_args],
         run.outdir,
     )  # fmt: skip
     procs.append(serve)

@@ -181,10 +181,20 @@ class Track:
         )
         self._pending = None
         self._last_time_s, self._last_observer_enu_m = time_s, observer_enu_m
-        return self._initiation_output(time_s, TrackStatus.TRACKING, x, p)
+        modes: tuple[float, ...] = ()
+        if isinstance(self._state, ImmState):  # the IMM starts at its chain's stationary mix
+            modes = tuple(float(m) for m in self._state.mode_probabilities)
+        return self._initiation_output(time_s, TrackStatus.TRACKING, x, p, modes)
 
     def _initiation_output(
-        self, time_s: float, status: TrackStatus, x: Array, p: Array
+        self,
+        time_s: float,
+        status: TrackStatus,
+        x: Array,
+        p: Array,
+        modes: tuple[float, ...] = (),
     ) -> TrackOutput:
         nan = float("nan")
-        return TrackOutput(time_s, status, x, p, nan, nan, False, True, False, self.update_count)
+        return TrackOutput(
+            time_s, status, x, p, nan, nan, False, True, False, self.update_count, modes
+        )

@@ -13,6 +13,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pymavlink
 import pytest
 
@@ -99,3 +100,28 @@ def test_demo_flies_a_recorded_flight(tmp_path: Path) -> None:
     truth = (out / "truth.csv").read_text().splitlines()
     first_fix = next(line for line in truth if line[0].isdigit()).split(",")
     assert abs(float(first_fix[10]) - (-35.36)) < 0.05  # the observer starts where the flight does
+
+
+def test_demo_runs_the_imm_tracker(tmp_path: Path) -> None:
+    """`mavtrack demo --set ...` reaches the tracker process: a four-mode IMM, whose every
+    estimate at the station carries four probabilities, and whose recording replays to them."""
+    from mavtrack.config import ConfigError, from_overrides
+    from mavtrack.mavlink import TlogReader
+
+    tracker_set = ('filter.method="imm"', 'filter.imm.modes=["cv","right","left","maneuver"]')
+    out = tmp_path / "demo"
+    scenario = short_scenario_file(tmp_path, 150.0, 100.0)
+    assert run_demo(scenario, speed=25.0, outdir=out, tracker_set=tracker_set) == 0
+    estimates = [
+        rec.message
+        for rec in TlogReader(out / "station.tlog")
+        if rec.message.get_type() == "MAVTRACK_TRACK_ESTIMATE"
+    ]
+    assert len(estimates) == 151
+    probs = np.array([m.mode_probability for m in estimates[1:]])  # [0]: initiating, no modes
+    assert np.isfinite(probs).all()
+    np.testing.assert_allclose(probs.sum(axis=1), 1.0, rtol=1e-5)
+    result = replay(out / "tracker.tlog", from_overrides(TrackerConfig, tracker_set))
+    assert result.matches_recording is True  # the paper's filter would not replay to these
+    with pytest.raises(ConfigError, match=r"filter\.method"):
+        run_demo(scenario, speed=25.0, outdir=out, tracker_set=('filter.method="kalman"',))
