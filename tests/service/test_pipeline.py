@@ -162,6 +162,8 @@ def test_the_service_runs_the_imm_too() -> None:
     ]
     assert len(est) == 61
     assert all(math.isnan(v) for v in est[0].mode_probability)  # initiating: no modes yet
+    # the chain's stationary mix, proportional to the sojourns 120, 30, 30 s
+    np.testing.assert_allclose(est[1].mode_probability[:3], [4 / 6, 1 / 6, 1 / 6], rtol=1e-6)
     probs = np.array(est[-1].mode_probability)
     assert np.isnan(probs[3]) and math.isclose(probs[:3].sum(), 1.0, rel_tol=1e-5)
     assert probs[0] > 0.5  # a straight target: the constant-velocity mode leads
