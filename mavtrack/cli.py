@@ -53,10 +53,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from .evaluation.compare import compare
-    from .evaluation.sweep import format_sweep, parse_sweep, sweep_json
+    from .evaluation.sweep import format_sweep, label, parse_sweep, sweep_json
 
-    if args.plots is not None:
-        raise ValueError("--plots with --sweep: run compare with --set for each value's figures")
     sweep = parse_sweep(args.sweep)  # a ValueError says what is wrong with it
     reports: list[dict[str, object]] = []
     for file in args.files:
@@ -66,6 +64,11 @@ def _sweep(args: argparse.Namespace) -> int:
         ]
         print(format_sweep(sweep, comparisons), end="\n\n", flush=True)
         reports += sweep_json(sweep, comparisons)
+        if args.plots is not None:
+            from .evaluation.compare_plots import write_sweep_figure
+
+            labels = [label(v) for v in sweep.values]
+            print(f"wrote {write_sweep_figure(sweep.key, labels, comparisons, args.plots)}")
     if args.json is not None:
         _write_json(args.json, reports)
     return 0

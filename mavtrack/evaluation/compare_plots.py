@@ -11,6 +11,11 @@
   a turning mode is the more probable;
 - ``<method>/``: the six single-run figures of :func:`mavtrack.evaluation.plots.write_figures`.
 
+``write_sweep_figure(key, labels, comparisons, outdir)`` (``compare --sweep --plots``) writes
+``outdir/<scenario>/sweep_<key>.png``: the velocity RMSE and the average NEES of each method at
+each value of the swept setting, with the bound and the band (a method the setting does not
+change is drawn once).
+
 Every true maneuver is shaded. matplotlib's object API only (see :mod:`.plots`).
 """
 
@@ -27,7 +32,7 @@ from .compare import Comparison
 from .montecarlo import rmse_over_time
 from .plots import write_figures
 
-__all__ = ["COMPARISON_FIGURES", "write_comparison_figures"]
+__all__ = ["COMPARISON_FIGURES", "write_comparison_figures", "write_sweep_figure"]
 
 COMPARISON_FIGURES = ("rmse_bound", "consistency", "modes")
 _COLORS = {"paper": "tab:blue", "imm": "tab:orange"}
@@ -159,3 +164,52 @@ def write_comparison_figures(comp: Comparison, outdir: Path) -> list[Path]:
     for method, m in comp.methods.items():
         written += write_figures(m.result, folder / method)
     return written
+
+
+def write_sweep_figure(
+    key: str, labels: list[str], comparisons: list[Comparison], outdir: Path
+) -> Path:
+    """One figure of a sweep over ``key`` (one comparison per value, labelled ``labels``)."""
+    first = comparisons[0]
+    fig = _figure(figsize=(9.0, 7.0))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    t = first.bound.time_s
+    cmap = _colormap()
+    for ax in (top, bottom):
+        _shade_maneuvers(ax, first, label=ax is top)
+    for name in first.methods:
+        runs = [c.methods[name] for c in comparisons]
+        same = all(
+            np.array_equal(r.result.filtered.x, runs[0].result.filtered.x, equal_nan=True)
+            for r in runs
+        )
+        drawn = [(runs[0], f"{name}, every value", _COLORS.get(name))] if same else [
+            (r, f"{name}, {label}", cmap(0.8 * i / max(len(runs) - 1, 1)))  # no pale yellow
+            for i, (r, label) in enumerate(zip(runs, labels, strict=True))
+        ]  # fmt: skip
+        for run, text, color in drawn:
+            top.semilogy(t, rmse_over_time(run.result)[1], color=color, linewidth=1.0, label=text)
+            bottom.semilogy(t, run.consistency.nees.values, color=color, linewidth=1.0)
+    top.semilogy(t, first.bound.velocity_mps, color="black", linewidth=1.0,
+                 label=f"PCRB, plant noise {first.bound.sigma_w_mps2:g} m/s²")  # fmt: skip
+    band = next(iter(first.methods.values())).consistency.nees
+    bottom.axhspan(*band.band, color="tab:green", alpha=0.25, linewidth=0, label="95% band")
+    top.set_ylabel("velocity RMSE (m/s)")
+    bottom.set_ylabel(f"average NEES ({band.dof} dof)")
+    bottom.set_xlabel("time (s)")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+    top.set_title(f"{first.cfg.name}: {key} over {first.runs} runs")
+    folder = Path(outdir) / first.cfg.name
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"sweep_{key}.png"
+    fig.savefig(path, dpi=_DPI)
+    fig.clear()
+    return path
+
+
+def _colormap() -> Any:
+    from matplotlib import colormaps
+
+    return colormaps["plasma"].resampled(256)

@@ -61,21 +61,22 @@ def _toml_literal(value: Any) -> str:
     return repr(value)
 
 
-def _label(value: Any) -> str:
+def label(value: Any) -> str:
+    """How a value is shown: strings as they are, lists joined by commas."""
     if isinstance(value, list):
-        return ",".join(_label(v) for v in value)
+        return ",".join(label(v) for v in value)
     return value if isinstance(value, str) else _toml_literal(value)
 
 
 def format_sweep(sweep: Sweep, comparisons: list[Comparison]) -> str:
     """The summary table of every value, a block of method lines per value."""
     first = comparisons[0]
-    width = max(len("value"), *(len(_label(v)) for v in sweep.values)) + 2
+    width = max(len("value"), *(len(label(v)) for v in sweep.values)) + 2
     lines = [
         f"=== sweep of {sweep.key} on {first.cfg.name} ({first.runs} runs, seed {first.seed})",
     ]
     for i, (value, comp) in enumerate(zip(sweep.values, comparisons, strict=True)):
-        block = summary_lines(comp, prefix=f"{_label(value):<{width}}")
+        block = summary_lines(comp, prefix=f"{label(value):<{width}}")
         if i == 0:
             lines.append(f"{'value':<{width}}" + block[0][width:])
         lines += block[1:]

@@ -74,7 +74,7 @@ def test_each_value_reaches_the_filter_and_the_runs_are_the_same() -> None:
     ]
 
 
-def test_cli_sweep_writes_every_value_and_refuses_plots(
+def test_cli_sweep_writes_every_value_and_its_figure(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "s.json"
@@ -87,7 +87,8 @@ def test_cli_sweep_writes_every_value_and_refuses_plots(
         {"key": "filter.imm.turn_rate_dps", "value": 2.0},
         {"key": "filter.imm.turn_rate_dps", "value": 4.0},
     ]
-    assert main([*args, "--sweep", "filter.window=3,5", "--plots", str(tmp_path)]) == 2
-    assert "--plots with --sweep" in capsys.readouterr().err
+    figures = tmp_path / "figures"
+    assert main([*args, "--sweep", "filter.sigma_w_mps2=0.1,1.0", "--plots", str(figures)]) == 0
+    assert (figures / "scenario2" / "sweep_filter.sigma_w_mps2.png").stat().st_size > 10_000
     assert main([*args, "--sweep", "filter.method=imm"]) == 2
     assert "strings go in quotes" in capsys.readouterr().err
