@@ -1,6 +1,8 @@
 """The observer's own track: fixes in, position and velocity at any measurement time out.
 
-Fixes arrive in the tracker's ENU frame (the caller converts from geodetic). Between two fixes
+Fixes arrive in the tracker's ENU frame (the caller converts from geodetic), in any order: UDP
+may reorder datagrams, so a late fix is put in its place in time (a duplicate time, or a fix
+older than the whole window, is refused with a reason). Between two fixes
 the position is the cubic Hermite interpolant of positions and velocities, which is exact for a
 constant-velocity observer and follows a turning one far better than a straight chord. Beyond
 the last fix it extrapolates with the last velocity, but only up to a configured limit; a time
@@ -25,6 +27,13 @@ class OwnshipFix:
     time_s: float  # on the shared sensor clock
     position_enu_m: Array  # (3,) in the tracker's frame
     velocity_enu_mps: Array  # (3,)
+
+
+class FixRejection(StrEnum):
+    """Why a fix was not added to the history."""
+
+    DUPLICATE = "ownship_duplicate_time"
+    BEFORE_WINDOW = "ownship_fix_before_history"
 
 
 class OwnshipRefusal(StrEnum):
@@ -73,13 +82,30 @@ class OwnshipHistory:
     def last_time_s(self) -> float | None:
         return self._times[-1] if self._times else None
 
-    def add(self, fix: OwnshipFix) -> bool:
-        """Append a fix; False (not added) if it is not newer than the last one."""
-        if self._times and fix.time_s <= self._times[-1]:
-            return False
-        self._fixes.append(fix)
-        self._times.append(fix.time_s)
-        return True
+    def add(self, fix: OwnshipFix) -> FixRejection | None:
+        """Put a fix in its place in time; None if added, else why not.
+
+        The newest fix is appended; a late one (UDP reorders) is inserted where it belongs, so
+        it serves every measurement still to come between its neighbours. A full window drops
+        its oldest fix for a newer one, and refuses a fix older than all it holds.
+        """
+        times = self._times
+        if not times or fix.time_s > times[-1]:
+            self._fixes.append(fix)
+            times.append(fix.time_s)
+            return None
+        i = bisect.bisect_left(times, fix.time_s)
+        if times[i] == fix.time_s:
+            return FixRejection.DUPLICATE
+        if i == 0 and len(times) == times.maxlen:
+            return FixRejection.BEFORE_WINDOW
+        if len(times) == times.maxlen:  # room for it: the oldest goes, as it would on append
+            self._fixes.popleft()
+            times.popleft()
+            i -= 1
+        self._fixes.insert(i, fix)
+        times.insert(i, fix.time_s)
+        return None
 
     def clear(self) -> None:
         self._fixes.clear()

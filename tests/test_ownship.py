@@ -3,7 +3,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mavtrack.ownship import OwnshipFix, OwnshipHistory, OwnshipRefusal, OwnshipState
+from mavtrack.ownship import (
+    FixRejection,
+    OwnshipFix,
+    OwnshipHistory,
+    OwnshipRefusal,
+    OwnshipState,
+)
 
 
 def fix(t: float, pos: list[float], vel: list[float]) -> OwnshipFix:
@@ -19,7 +25,7 @@ def state(h: OwnshipHistory, t: float) -> OwnshipState:
 def test_constant_velocity_is_exact() -> None:
     h = OwnshipHistory(10, max_gap_s=1.0, max_extrapolation_s=0.5)
     for t in np.arange(0.0, 2.01, 0.2):
-        assert h.add(fix(t, [20.0 * t, 5.0, 1000.0 - t], [20.0, 0.0, -1.0]))
+        assert h.add(fix(t, [20.0 * t, 5.0, 1000.0 - t], [20.0, 0.0, -1.0])) is None
     s = state(h, 1.37)
     np.testing.assert_allclose(s.position_enu_m, [27.4, 5.0, 998.63], atol=1e-12)
     np.testing.assert_allclose(s.velocity_enu_mps, [20.0, 0.0, -1.0], atol=1e-12)
@@ -51,9 +57,25 @@ def test_refusals() -> None:
     assert h.at(-0.1) is OwnshipRefusal.BEFORE_HISTORY
     assert h.at(3.6) is OwnshipRefusal.BEYOND_EXTRAPOLATION
     np.testing.assert_allclose(state(h, 3.5).position_enu_m, [3.5, 0, 0])
-    assert not h.add(fix(2.0, [0, 0, 0], [0, 0, 0]))  # time going backwards: not added
-    assert not h.add(fix(3.0, [0, 0, 0], [0, 0, 0]))
+    assert h.add(fix(3.0, [0, 0, 0], [0, 0, 0])) is FixRejection.DUPLICATE
     assert len(h) == 2
+
+
+def test_a_late_fix_goes_in_its_place() -> None:
+    h = OwnshipHistory(4, max_gap_s=1.0, max_extrapolation_s=0.5)
+    for t in (0.0, 1.0, 3.0):
+        assert h.add(fix(t, [t, 0, 0], [1, 0, 0])) is None
+    assert h.at(2.0) is OwnshipRefusal.GAP_TOO_LONG
+    assert h.add(fix(2.0, [2, 0, 0], [1, 0, 0])) is None  # late: between 1 and 3
+    np.testing.assert_allclose(state(h, 2.5).position_enu_m, [2.5, 0, 0])
+    assert h.last_time_s == 3.0 and len(h) == 4
+    # full: a late fix newer than the oldest takes the oldest's room, an older one is refused
+    assert h.add(fix(0.5, [0.5, 0, 0], [1, 0, 0])) is None
+    assert len(h) == 4 and h.at(0.2) is OwnshipRefusal.BEFORE_HISTORY
+    np.testing.assert_allclose(state(h, 0.75).position_enu_m, [0.75, 0, 0])
+    assert h.add(fix(0.2, [0.2, 0, 0], [1, 0, 0])) is FixRejection.BEFORE_WINDOW
+    assert h.add(fix(2.0, [9, 9, 9], [0, 0, 0])) is FixRejection.DUPLICATE
+    np.testing.assert_allclose(state(h, 2.0).position_enu_m, [2.0, 0, 0])  # the first kept
 
 
 def test_history_is_bounded() -> None:

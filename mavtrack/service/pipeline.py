@@ -150,8 +150,9 @@ class TrackerPipeline:
             self.frame.to_enu(lat, lon, alt),
             self.frame.velocity_from_local_ned(lat, lon, ned_mps),
         )
-        if not v.ownship.add(fix):
-            return "ownship_time_not_increasing", []
+        rejection = v.ownship.add(fix)  # a late fix goes in its place (UDP reorders)
+        if rejection is not None:
+            return str(rejection), []
         return None, self._age_tracks(key, v, fix)
 
     def _age_tracks(self, key: tuple[int, int], v: Vehicle, fix: OwnshipFix) -> list[Estimate]:

@@ -22,6 +22,7 @@ from typing import Any
 import pytest
 
 from mavtrack.mavlink import TARGET_MEASUREMENT, TRACK_ESTIMATE, TlogReader
+from mavtrack.ownship import FixRejection
 from tests.integration.procs import (
     SHORT_DURATION_S,
     SHORT_MANEUVER_S,
@@ -40,7 +41,7 @@ SPEED = 25.0
 FAULTS = Faults(drop=0.20, duplicate=0.05, reorder=0.10, reorder_window=10, corrupt=0.01)
 UAV = (1, 1)
 # rejections that only an ownship fix can get; every other reason is a measurement's
-OWNSHIP_REASONS = {"ownship_position_invalid", "ownship_time_not_increasing"}
+OWNSHIP_REASONS = {"ownship_position_invalid", *(r.value for r in FixRejection)}
 
 
 def run_chain(outdir: Path) -> dict[str, Any]:

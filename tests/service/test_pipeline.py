@@ -107,7 +107,7 @@ def test_rejections_are_counted_with_reasons() -> None:
         measurement_frame(uav, 0.0, None),  # not newer than the last fused one
         measurement_frame(uav, 9.0, None),  # far in the future of the ownship clock
         measurement_frame(uav, 1.7, None),  # 0.7 s past the last fix: no extrapolating that far
-        ownship_frame(uav, 0.4),  # ownship going back in time
+        ownship_frame(uav, 0.4),  # a second fix at a time it already has
         Codec(1, 1).encode(
             dialect.MAVLink_global_position_int_message(1300, 910_000_000, 0, 0, 0, 0, 0, 0, 0)
         ),  # latitude 91 deg
@@ -124,9 +124,23 @@ def test_rejections_are_counted_with_reasons() -> None:
         "duplicate": 1,
         "ownship_extrapolation_limit": 1,
         "time_in_future": 1,
-        "ownship_time_not_increasing": 1,
+        "ownship_duplicate_time": 1,
         "ownship_position_invalid": 1,
     }
+    assert c.reconciles()
+
+
+def test_a_late_ownship_fix_is_fused_in_its_place() -> None:
+    """UDP reorders: the fix of 0.8 s after that of 1.0 s still serves a measurement at 0.9 s."""
+    pipeline = TrackerPipeline(TrackerConfig())
+    uav = Codec(1, 1)
+    for t in (0.0, 0.2, 0.4, 0.6, 1.0, 0.8):
+        feed(pipeline, ownship_frame(uav, t))
+    c = pipeline.sources[(1, 1)]
+    assert c.fused == 6 and c.rejected.total() == 0
+    history = pipeline.vehicles[1].ownship
+    assert len(history) == 6 and history.last_time_s == 1.0  # the late one among them
+    assert feed(pipeline, measurement_frame(uav, 0.9, None)) != []
     assert c.reconciles()
 
 
