@@ -19,13 +19,14 @@ from pathlib import Path
 from typing import Any
 
 from .filterstep import StepFigure, load_config, run_filter_step, scenario_inputs
+from .immstep import ImmStepFigure, run_imm_step
 from .loopback import percentile
 from .montecarlo import MonteCarloFigure, run_monte_carlo
 from .replay import ReplayFigure, run_replay_figure, write_recording
 from .service import ServiceFigure, ServiceSizes, run_service_figure
 
 SCHEMA = "mavtrack-bench/1"
-FIGURES = ("filter_step", "monte_carlo", "service", "replay", "memory")
+FIGURES = ("filter_step", "imm_step", "monte_carlo", "service", "replay", "memory")
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,9 @@ def run_bench(
             sizes.stonesoup_steps,
         )  # fmt: skip
         figs["filter_step"] = filter_step_json(step_fig)
+    if "imm_step" in figures:
+        say("IMM step: mavtrack and FilterPy's IMMEstimator on scenario 2's measurements")
+        figs["imm_step"] = imm_step_json(run_imm_step(scenario_inputs(cfg), sizes.step_repeats))
     if "monte_carlo" in figures:
         say(f"Monte Carlo: {sizes.mc_runs} runs of scenario 2, batched and in peer loops")
         mc = run_monte_carlo(
@@ -164,6 +168,18 @@ def filter_step_json(f: StepFigure) -> dict[str, Any]:
         "ratio": {p: median["mavtrack"] / median[p] for p in ("filterpy", "stonesoup")},
         "ratio_core": {p: median["mavtrack_core"] / median[p] for p in ("filterpy", "stonesoup")},
         "agreement": {name: a.as_dict() for name, a in f.agreements.items()},
+    }
+
+
+def imm_step_json(f: ImmStepFigure) -> dict[str, Any]:
+    median = {name: f.per_step_us(name) for name in f.timings}
+    return {
+        "unit": "us per IMM cycle (3 modes)",
+        "steps": f.steps,
+        "repeats": {name: t.repeats for name, t in f.timings.items()},
+        "median": median,
+        "ratio": {"filterpy": median["mavtrack"] / median["filterpy"]},
+        "agreement": {**f.agreement.as_dict(), "max_abs_mode_probability": f.max_abs_mu},
     }
 
 

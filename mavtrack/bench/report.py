@@ -32,6 +32,11 @@ def format_table(report: dict[str, Any]) -> str:
         ours = f"{_num(m['mavtrack'])} us (core {_num(m['mavtrack_core'])} us)"
         for peer, label in (("filterpy", "FilterPy EKF"), ("stonesoup", "Stone Soup EKF")):
             row("filter step", ours, label, f"{_num(m[peer])} us", f["ratio"][peer])
+    if "imm_step" in figs:
+        f = figs["imm_step"]
+        m = f["median"]
+        row("IMM step, 3 modes", f"{_num(m['mavtrack'])} us", "FilterPy IMMEstimator",
+            f"{_num(m['filterpy'])} us", f["ratio"]["filterpy"])  # fmt: skip
     if "monte_carlo" in figs:
         f = figs["monte_carlo"]
         m, runs = f["median"], f["peer_runs"]

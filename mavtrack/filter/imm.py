@@ -292,7 +292,15 @@ def imm_step(
     params: ImmParams,
     sensor_rotation: Array | None = None,
 ) -> tuple[ImmState, ImmReport]:
-    """Advance by ``dt_s`` and fuse ``z``: one IMM cycle; arguments as :func:`.step.step`."""
+    """Advance by ``dt_s`` and fuse ``z``: one IMM cycle; arguments as :func:`.step.step`.
+
+    A single track (x of shape (6,)) takes :func:`.imm_one.imm_step_one`, the same arithmetic
+    without the stacks' per-call overhead.
+    """
+    if state.x.ndim == 1:
+        from .imm_one import imm_step_one  # imports this module: here, not at the top
+
+        return imm_step_one(state, dt_s, z, r, observer_displacement_enu_m, params, sensor_rotation)
     # 1-3. mixing, then each mode's prediction (42)-(43) with its F and Q; the paper's update
     c, x_pred, p_pred = _predict_modes(state, dt_s, observer_displacement_enu_m, params)
     rotation = None if sensor_rotation is None else np.asarray(sensor_rotation)[..., None, :, :]

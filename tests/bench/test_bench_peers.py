@@ -114,9 +114,16 @@ def test_report_shape_on_a_tiny_run() -> None:
     mem = report["figures"]["memory"]
     assert mem["growth_mb"] == pytest.approx(mem["median"]["long"] - mem["median"]["short"])
     whats = [t["figure"] for t in report["targets"]]
-    assert set(whats) == set(FIGURES) and all(isinstance(t["met"], bool) for t in report["targets"])
+    untargeted = {"imm_step"}  # beyond the performance issue: a ratio, no target
+    assert set(whats) == set(FIGURES) - untargeted
+    assert all(isinstance(t["met"], bool) for t in report["targets"])
+    imm = report["figures"]["imm_step"]
+    assert imm["agreement"]["ok"] and imm["agreement"]["max_abs_mode_probability"] < 1e-6
+    assert imm["ratio"]["filterpy"] == pytest.approx(
+        imm["median"]["mavtrack"] / imm["median"]["filterpy"]
+    )
     table = format_table(report)
-    for words in ("filter step", "Monte Carlo 2 x 601", "service capacity", "replay", "RSS"):
+    for words in ("filter step", "IMM step", "Monte Carlo 2 x 601", "service capacity", "RSS"):
         assert words in table
-    assert len([line for line in table.splitlines() if line.startswith("| ")]) == 1 + 9 + 1 + 8
+    assert len([line for line in table.splitlines() if line.startswith("| ")]) == 1 + 10 + 1 + 8
     assert np.isfinite(report["elapsed_s"])

@@ -1,0 +1,144 @@
+"""Figure 6: one IMM cycle (three modes) in mavtrack and in FilterPy's ``IMMEstimator``.
+
+The same inputs as figure 1 (scenario 2's measurements, its R, the observer's displacement,
+one X(0|0), P(0|0)), the IMM of ``[filter.imm]``'s defaults (cv, right, left), its switching
+matrix over the scenario's constant step and its stationary start. FilterPy's
+``IMMEstimator`` mixes, predicts and combines three of its ``ExtendedKalmanFilter``s (each with
+the mode's F and Q, the control input b = -displacement, and figure 1's h, H and wrapped
+bearing residual); mavtrack runs ``imm_step`` for one track, the service's path, with the
+outlier gate kept open (as in figure 1) since FilterPy has none. Their estimates, covariances
+and mode probabilities are compared at every step before anything is timed. Stone Soup has no
+IMM.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mavtrack.filter import ImmParams, imm_start, imm_step
+from mavtrack.filter.models import Array
+
+from .filterstep import Agreement, agreement, plain_params
+from .peers import StepInputs, _filterpy_h_jacobian, _filterpy_hx, _filterpy_residual
+from .timing import Timing, measure
+
+MU_TOLERANCE = 1e-6  # mode probabilities: absolute
+
+
+def imm_params(inputs: StepInputs) -> ImmParams:
+    return ImmParams(base=plain_params(inputs.sigma_w_mps2))
+
+
+class MavtrackImmRunner:
+    name = "mavtrack"
+
+    def __init__(self, inputs: StepInputs) -> None:
+        self.inputs = inputs
+        self.params = imm_params(inputs)
+        self.dts = [0.0, *np.diff(inputs.times_s).tolist()]
+
+    def run(self) -> tuple[Array, Array, Array]:
+        inp = self.inputs
+        n = inp.z.shape[0]
+        xs, ps = np.full((n, 6), np.nan), np.full((n, 6, 6), np.nan)
+        mus = np.full((n, self.params.n_modes), np.nan)
+        state = imm_start(inp.x0, inp.p0, self.params)
+        for k in inp.steps:
+            state, rep = imm_step(
+                state, self.dts[k], inp.z[k], inp.r, inp.displacement_enu_m[k], self.params
+            )
+            if not bool(rep.accepted):
+                raise AssertionError(f"step {k} was gated: the gate should be open")
+            xs[k], ps[k], mus[k] = state.x, state.p, state.mode_probabilities
+        return xs, ps, mus
+
+    def time_all(self) -> None:
+        inp, params, dts = self.inputs, self.params, self.dts
+        state = imm_start(inp.x0, inp.p0, params)
+        for k in inp.steps:
+            state, _ = imm_step(state, dts[k], inp.z[k], inp.r, inp.displacement_enu_m[k], params)
+
+
+class FilterPyImmRunner:
+    name = "filterpy"
+
+    def __init__(self, inputs: StepInputs) -> None:
+        from filterpy.kalman import ExtendedKalmanFilter
+
+        class _Ekf(ExtendedKalmanFilter):  # type: ignore[misc]
+            """IMMEstimator calls update(z): give it our h, H and residual."""
+
+            def update(self, z: Array) -> None:
+                super().update(
+                    z, _filterpy_h_jacobian, _filterpy_hx, R=self.R, residual=_filterpy_residual
+                )
+
+        dts = set(np.diff(inputs.times_s).tolist())
+        if len(dts) != 1:
+            raise ValueError("FilterPy's IMMEstimator takes one switching matrix: a constant step")
+        self.dt_s = dts.pop()
+        self.inputs = inputs
+        self.params = imm_params(inputs)
+        self._ekf_class = _Ekf
+        self.zs = [zk.reshape(3, 1).copy() for zk in inputs.z]
+        self.us = [d.reshape(3, 1).copy() for d in inputs.displacement_enu_m]
+
+    def new_estimator(self) -> Any:
+        from filterpy.kalman import IMMEstimator
+
+        f, q = self.params.transitions(self.dt_s)
+        filters = []
+        for j in range(self.params.n_modes):
+            kf = self._ekf_class(dim_x=6, dim_z=3, dim_u=3)
+            kf.x = self.inputs.x0.reshape(6, 1).copy()
+            kf.P = self.inputs.p0.copy()
+            kf.R = self.inputs.r.copy()
+            kf.F, kf.Q = f[j].copy(), q[j].copy()
+            kf.B = np.vstack([np.zeros((3, 3)), -np.eye(3)])
+            filters.append(kf)
+        mu = self.params.stationary.copy()
+        return IMMEstimator(filters, mu, self.params.switching(self.dt_s))
+
+    def run(self) -> tuple[Array, Array, Array]:
+        imm = self.new_estimator()
+        n = self.inputs.z.shape[0]
+        xs, ps = np.full((n, 6), np.nan), np.full((n, 6, 6), np.nan)
+        mus = np.full((n, self.params.n_modes), np.nan)
+        for k in self.inputs.steps:
+            imm.predict(self.us[k])
+            imm.update(self.zs[k])
+            xs[k], ps[k], mus[k] = imm.x[:, 0], imm.P, imm.mu
+        return xs, ps, mus
+
+    def time_all(self) -> None:
+        imm = self.new_estimator()
+        for k in self.inputs.steps:
+            imm.predict(self.us[k])
+            imm.update(self.zs[k])
+
+
+@dataclass(frozen=True)
+class ImmStepFigure:
+    steps: int
+    timings: dict[str, Timing]
+    agreement: Agreement
+    max_abs_mu: float
+
+    def per_step_us(self, name: str) -> float:
+        return self.timings[name].median_s / self.steps * 1e6
+
+
+def run_imm_step(inputs: StepInputs, repeats: int) -> ImmStepFigure:
+    """Check that the two agree, then time each over the same steps."""
+    mt, fp = MavtrackImmRunner(inputs), FilterPyImmRunner(inputs)
+    (x_ref, p_ref, mu_ref), (x, p, mu) = mt.run(), fp.run()
+    agree = agreement((x_ref, p_ref), (x, p))
+    done = ~np.isnan(mu_ref[:, 0])
+    max_mu = float(np.max(np.abs(mu[done] - mu_ref[done])))
+    if not agree.ok or max_mu > MU_TOLERANCE:
+        raise AssertionError(f"FilterPy's IMM disagrees with mavtrack's: {agree}, mu {max_mu}")
+    timings = {"mavtrack": measure(mt.time_all, repeats), "filterpy": measure(fp.time_all, repeats)}
+    return ImmStepFigure(len(inputs.steps), timings, agree, max_mu)
