@@ -8,13 +8,14 @@
 - ``consistency.png``: average NEES (6 dof) and NIS (3 dof) of each method with the two-sided
   95% band;
 - ``modes.png``: the IMM's mode probabilities, mean over the runs, and the share of runs in which
-  a turning mode is the more probable;
+  the straight mode has less than half the probability;
 - ``<method>/``: the six single-run figures of :func:`mavtrack.evaluation.plots.write_figures`.
 
 ``write_sweep_figure(key, labels, comparisons, outdir)`` (``compare --sweep --plots``) writes
 ``outdir/<scenario>/sweep_<key>.png``: the velocity RMSE and the average NEES of each method at
-each value of the swept setting, with the bound and the band (a method the setting does not
-change is drawn once).
+each value of the swept setting (colour the value, line style the method), each on its own time
+grid, with the bound (once if the same for every value) and the band; a method the setting does
+not change is drawn once.
 
 Every true maneuver is shaded. matplotlib's object API only (see :mod:`.plots`).
 """
@@ -134,7 +135,7 @@ def _modes(fig: Any, comp: Comparison) -> None:
             color="tab:red",
             alpha=0.2,
             linewidth=0,
-            label="share of runs: a turn more probable",
+            label="share of runs: P(cv) < 0.5",
         )
     ax.set_ylim(0.0, 1.0)
     ax.set_ylabel("probability")
@@ -169,29 +170,39 @@ def write_comparison_figures(comp: Comparison, outdir: Path) -> list[Path]:
 def write_sweep_figure(
     key: str, labels: list[str], comparisons: list[Comparison], outdir: Path
 ) -> Path:
-    """One figure of a sweep over ``key`` (one comparison per value, labelled ``labels``)."""
+    """One figure of a sweep over ``key`` (one comparison per value, labelled ``labels``).
+
+    Colour is the value, line style the method (paper dashed); each value is drawn on its own
+    time grid and with its own bound, drawn once if every value has the same one.
+    """
     first = comparisons[0]
     fig = _figure(figsize=(9.0, 7.0))
     top, bottom = fig.subplots(2, 1, sharex=True)
-    t = first.bound.time_s
     cmap = _colormap()
     for ax in (top, bottom):
         _shade_maneuvers(ax, first, label=ax is top)
     for name in first.methods:
         runs = [c.methods[name] for c in comparisons]
-        same = all(
-            np.array_equal(r.result.filtered.x, runs[0].result.filtered.x, equal_nan=True)
-            for r in runs
-        )
-        drawn = [(runs[0], f"{name}, every value", _COLORS.get(name))] if same else [
+        same = all(_same_result(r, runs[0]) for r in runs)
+        style = "--" if name == "paper" else "-"
+        drawn = [(runs[0], f"{name}, every value", "black")] if same else [
             (r, f"{name}, {label}", cmap(0.8 * i / max(len(runs) - 1, 1)))  # no pale yellow
             for i, (r, label) in enumerate(zip(runs, labels, strict=True))
         ]  # fmt: skip
         for run, text, color in drawn:
-            top.semilogy(t, rmse_over_time(run.result)[1], color=color, linewidth=1.0, label=text)
-            bottom.semilogy(t, run.consistency.nees.values, color=color, linewidth=1.0)
-    top.semilogy(t, first.bound.velocity_mps, color="black", linewidth=1.0,
-                 label=f"PCRB, plant noise {first.bound.sigma_w_mps2:g} m/s²")  # fmt: skip
+            t = run.result.data.times_s
+            kw = {"color": color, "linestyle": style, "linewidth": 1.0}
+            top.semilogy(t, rmse_over_time(run.result)[1], label=text, **kw)
+            bottom.semilogy(t, run.consistency.nees.values, **kw)
+    one_bound = all(_same_bound(c.bound, first.bound) for c in comparisons)
+    for i, (comp, label) in enumerate(zip(comparisons, labels, strict=True)):
+        if one_bound and i > 0:
+            break
+        text = f"PCRB, plant noise {comp.bound.sigma_w_mps2:g} m/s²"
+        text += "" if one_bound else f", {label}"
+        color = "black" if one_bound else cmap(0.8 * i / max(len(comparisons) - 1, 1))
+        top.semilogy(comp.bound.time_s, comp.bound.velocity_mps, color=color, linestyle=":",
+                     linewidth=1.5, label=text)  # fmt: skip
     band = next(iter(first.methods.values())).consistency.nees
     bottom.axhspan(*band.band, color="tab:green", alpha=0.25, linewidth=0, label="95% band")
     top.set_ylabel("velocity RMSE (m/s)")
@@ -200,13 +211,25 @@ def write_sweep_figure(
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize="small")
-    top.set_title(f"{first.cfg.name}: {key} over {first.runs} runs")
+    top.set_title(f"{first.cfg.name}: {key} over {first.runs} runs (paper dashed)")
     folder = Path(outdir) / first.cfg.name
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"sweep_{key}.png"
     fig.savefig(path, dpi=_DPI)
     fig.clear()
     return path
+
+
+def _same_result(a: Any, b: Any) -> bool:
+    xa, xb = a.result.filtered.x, b.result.filtered.x
+    return bool(xa.shape == xb.shape and np.array_equal(xa, xb, equal_nan=True))
+
+
+def _same_bound(a: Any, b: Any) -> bool:
+    return bool(
+        a.velocity_mps.shape == b.velocity_mps.shape
+        and np.array_equal(a.velocity_mps, b.velocity_mps, equal_nan=True)
+    )
 
 
 def _colormap() -> Any:

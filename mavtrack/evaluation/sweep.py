@@ -1,8 +1,10 @@
 """One setting over several values, every method on the same runs at each: ``compare --sweep``.
 
 ``--sweep filter.imm.sojourn_cv_s=120,1200,12000`` reruns :func:`.compare.compare` with the
-setting overridden by each value in turn (as ``--set`` would) and the same seed, so the
-measurements are the same at every value and only the filters differ. The values are a TOML
+setting overridden by each value in turn (as ``--set`` would) and the same seed: for a filter
+setting the measurements are the same at every value and only the filters differ (a setting of
+the run, the target or the sensor changes the measurements too). ``filter.method`` cannot be
+swept: compare runs every method anyway. The values are a TOML
 array's elements without the brackets: numbers, booleans, quoted strings or lists of them
 (``filter.imm.modes=["cv","right","left"],["cv","right","left","maneuver"]``).
 """
@@ -32,12 +34,14 @@ def parse_sweep(text: str) -> Sweep:
     key = key.strip()
     if not sep or not key or not raw.strip():
         raise ValueError(f"--sweep wants KEY=V1,V2,..., got {text!r}")
+    if key == "filter.method":
+        raise ValueError("--sweep filter.method: compare runs every method; sweep another setting")
     try:
         values = tomllib.loads(f"v = [{raw}]")["v"]
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(
             f"--sweep {key}: the values {raw!r} are not TOML values ({exc}); "
-            'strings go in quotes, e.g. filter.method=\'"paper","imm"\''
+            'strings go in quotes, e.g. filter.initiation=\'"two_point","single_point"\''
         ) from exc
     if not values:
         raise ValueError(f"--sweep {key}: no values")

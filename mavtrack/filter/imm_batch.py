@@ -16,7 +16,7 @@ from .models import MEAS_DIM, STATE_DIM, Array
 
 
 class ImmBatchResult(NamedTuple):
-    batch: BatchResult  # the same arrays as the paper's filter gives; maneuver: turn mode likelier
+    batch: BatchResult  # the same arrays as the paper's filter gives; maneuver: P(cv) < 0.5
     mode_probabilities: Array  # (N, T, M) in the order of params.modes; NaN before the first
     gate_open: Array  # (N, T) bool: the window declared a maneuver (the gate is open)
 

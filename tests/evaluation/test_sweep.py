@@ -35,7 +35,8 @@ def test_parse_sweep_reads_toml_values() -> None:
         ("filter.sigma_w_mps2", "KEY=V1,V2"),
         ("=1,2", "KEY=V1,V2"),
         ("filter.sigma_w_mps2=", "KEY=V1,V2"),
-        ("filter.method=imm", "strings go in quotes"),
+        ("filter.initiation=two_point", "strings go in quotes"),
+        ('filter.method="imm"', "compare runs every method"),
         ("filter.window=[[1]],[2]", "a list of them"),
         ("filter.window={a=1}", "a list of them"),
         ("filter.window=1,,2", "not TOML values"),
@@ -90,5 +91,8 @@ def test_cli_sweep_writes_every_value_and_its_figure(
     figures = tmp_path / "figures"
     assert main([*args, "--sweep", "filter.sigma_w_mps2=0.1,1.0", "--plots", str(figures)]) == 0
     assert (figures / "scenario2" / "sweep_filter.sigma_w_mps2.png").stat().st_size > 10_000
-    assert main([*args, "--sweep", "filter.method=imm"]) == 2
+    # a setting of the run: every value on its own time grid, with its own bound
+    assert main([*args, "--sweep", "run.duration_s=320,330", "--plots", str(figures)]) == 0
+    assert (figures / "scenario2" / "sweep_run.duration_s.png").stat().st_size > 10_000
+    assert main([*args, "--sweep", "filter.initiation=single_point"]) == 2
     assert "strings go in quotes" in capsys.readouterr().err
