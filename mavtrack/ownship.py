@@ -1,8 +1,10 @@
 """The observer's own track: fixes in, position and velocity at any measurement time out.
 
 Fixes arrive in the tracker's ENU frame (the caller converts from geodetic), in any order: UDP
-may reorder datagrams, so a late fix is put in its place in time (a duplicate time, or a fix
-older than the whole window, is refused with a reason). Between two fixes
+may reorder datagrams, so a late fix is put in its place in time (a duplicate time is refused,
+and so is, once the window holds ``max_fixes``, a fix older than all of them). The service
+treats a fix more than ``restart_jump_s`` older than the newest as the sender's restart, before
+it gets here. Between two fixes
 the position is the cubic Hermite interpolant of positions and velocities, which is exact for a
 constant-velocity observer and follows a turning one far better than a straight chord. Beyond
 the last fix it extrapolates with the last velocity, but only up to a configured limit; a time
@@ -12,6 +14,7 @@ with no fix near enough is refused with a reason, never guessed.
 from __future__ import annotations
 
 import bisect
+import math
 from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
@@ -33,7 +36,8 @@ class FixRejection(StrEnum):
     """Why a fix was not added to the history."""
 
     DUPLICATE = "ownship_duplicate_time"
-    BEFORE_WINDOW = "ownship_fix_before_history"
+    BEFORE_WINDOW = "ownship_fix_older_than_window"
+    NOT_FINITE = "ownship_time_not_finite"
 
 
 class OwnshipRefusal(StrEnum):
@@ -90,6 +94,8 @@ class OwnshipHistory:
         its oldest fix for a newer one, and refuses a fix older than all it holds.
         """
         times = self._times
+        if not math.isfinite(fix.time_s):
+            return FixRejection.NOT_FINITE
         if not times or fix.time_s > times[-1]:
             self._fixes.append(fix)
             times.append(fix.time_s)

@@ -137,9 +137,12 @@ class Track:
             raise ValueError("no state to predict from")
         dt = time_s - self._last_time_s
         displacement = observer_enu_m - self._last_observer_enu_m
+        modes: tuple[float, ...] = ()
         if isinstance(self._state, ImmState):
             assert self.imm is not None
             x, p = imm_predict(self._state, dt, displacement, self.imm)
+            switching, _, _ = self.imm.models(dt)  # the mode mix predicted to time_s
+            modes = tuple(float(m) for m in self._state.mode_probabilities.dot(switching))
         else:
             x, p = predict(
                 self._state.x,
@@ -150,7 +153,9 @@ class Track:
             )
         self.status = status
         nan = float("nan")
-        return TrackOutput(time_s, status, x, p, nan, nan, False, False, False, self.update_count)
+        return TrackOutput(
+            time_s, status, x, p, nan, nan, False, False, False, self.update_count, modes
+        )
 
     def _initiate(
         self, time_s: float, z: Array, r: Array, observer_enu_m: Array, rotation: Array | None

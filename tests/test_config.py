@@ -93,11 +93,28 @@ def test_imm_modes_are_checked_and_reach_the_filter() -> None:
         load_scenario(path, ['filter.imm.modes=["cv", "up"]'])
 
 
+def test_the_config_knows_every_imm_mode_and_the_wire_has_room_for_them() -> None:
+    from typing import get_args
+
+    from mavtrack.config import ImmConfig
+    from mavtrack.filter.imm import MAX_MODES, MODE_KINDS
+    from mavtrack.mavlink.messages import MODE_PROBABILITY_LEN
+
+    (literal, _) = get_args(ImmConfig.model_fields["modes"].annotation)
+    assert get_args(literal) == MODE_KINDS
+    assert MAX_MODES == len(MODE_KINDS) <= MODE_PROBABILITY_LEN
+
+
 def test_a_table_level_error_does_not_repeat_the_table(tmp_path: Path) -> None:
     path = write_variant(tmp_path, "start_s = 300.0", "start_s = 900.0")
     with pytest.raises(ConfigError) as info:
         load_scenario(path)
-    assert "(got" not in str(info.value) and len(str(info.value)) < 300
+    message = str(info.value)
+    assert message.endswith(
+        "bad.toml: (top level): Value error, target.maneuver.start_s (900.0) must be before "
+        "run.duration_s (600.0)"
+    )
+    assert "(got" not in message and "sensor" not in message
 
 
 def test_models_are_frozen(scenario2: ScenarioConfig) -> None:

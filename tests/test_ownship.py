@@ -75,6 +75,7 @@ def test_a_late_fix_goes_in_its_place() -> None:
     np.testing.assert_allclose(state(h, 0.75).position_enu_m, [0.75, 0, 0])
     assert h.add(fix(0.2, [0.2, 0, 0], [1, 0, 0])) is FixRejection.BEFORE_WINDOW
     assert h.add(fix(2.0, [9, 9, 9], [0, 0, 0])) is FixRejection.DUPLICATE
+    assert h.add(fix(float("nan"), [0, 0, 0], [0, 0, 0])) is FixRejection.NOT_FINITE
     np.testing.assert_allclose(state(h, 2.0).position_enu_m, [2.0, 0, 0])  # the first kept
 
 

@@ -104,12 +104,3 @@ def serve_args() -> list[str]:
 
 def bare_args() -> list[str]:
     return ["mavtrack.bench.bare", "{reply_port}"]
-
-
-def dropped_by_service(counters: dict[str, Any]) -> int:
-    """Datagrams the service's own queue dropped (from its exit counters), 0 if unknown."""
-    links = counters.get("counters", {}).get("links", {})
-    return int(links.get("in", {}).get("datagrams_dropped_overflow", 0))
-
-
-# -- the figures --------------------------------------------------------------------------------

@@ -161,8 +161,8 @@ def kept_up(t: dict[str, Any]) -> bool:
 def _dropped_so_far(srv: Server) -> int:
     """The service's queue overflows so far, from the counters line it prints on stderr.
 
-    The line comes every ``counters_interval_s``; between lines this under-counts, so the
-    exit counters are checked as well (see ``ServiceFigure``).
+    The line comes every ``counters_interval_s``; between lines this under-counts, but a drop
+    it misses is also an estimate that never comes back, and ``kept_up`` wants none lost.
     """
     last = 0
     for line in srv.stderr_path.read_text(errors="replace").splitlines():

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mavtrack.config import TrackerConfig
-from mavtrack.filter.imm import MAX_MODES
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import Message, dialect, track_estimate
 from mavtrack.mavlink.covariance import covariance_to_upper_triangle
+from mavtrack.mavlink.messages import MODE_PROBABILITY_LEN
 from mavtrack.tracker import TrackOutput
 
 ADSB_FLAGS = (
@@ -77,7 +77,7 @@ def estimate_message(e: Estimate) -> Message:
         update_count=o.update_count,
         mode_probability=[
             *o.mode_probabilities,
-            *[math.nan] * (MAX_MODES - len(o.mode_probabilities)),
+            *[math.nan] * (MODE_PROBABILITY_LEN - len(o.mode_probabilities)),
         ],
     )
 

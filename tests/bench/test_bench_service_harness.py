@@ -4,7 +4,7 @@ every measurement sent is answered, in both loops, by both servers."""
 from __future__ import annotations
 
 from mavtrack.bench.loopback import Loopback, closed_loop, open_loop, percentile
-from mavtrack.bench.server import bare_args, dropped_by_service, serve_args, server
+from mavtrack.bench.server import bare_args, serve_args, server
 from mavtrack.bench.traffic import make_traffic
 
 
@@ -26,5 +26,6 @@ def test_both_servers_answer_every_measurement_in_both_loops() -> None:
                 counters = srv.stop()  # SIGINT, and the JSON line it printed at exit
                 assert srv.process.returncode == 0
                 if args == serve_args():
-                    assert dropped_by_service(counters) == 0
-                    assert counters["counters"]["links"]["in"]["datagrams_received"] > 300
+                    link_in = counters["counters"]["links"]["in"]
+                    assert link_in["datagrams_dropped_overflow"] == 0
+                    assert link_in["datagrams_received"] > 300

@@ -131,8 +131,11 @@ def test_rejections_are_counted_with_reasons() -> None:
 
 
 def test_a_late_ownship_fix_is_fused_in_its_place() -> None:
-    """UDP reorders: the fix of 0.8 s after that of 1.0 s still serves a measurement at 0.9 s."""
-    pipeline = TrackerPipeline(TrackerConfig())
+    """UDP reorders: the fix of 0.8 s after that of 1.0 s still serves a measurement at 0.9 s,
+    which without it would fall in a gap (0.6 to 1.0 s) longer than ``max_gap_s``."""
+    from mavtrack.config import OwnshipConfig
+
+    pipeline = TrackerPipeline(TrackerConfig(ownship=OwnshipConfig(max_gap_s=0.3)))
     uav = Codec(1, 1)
     for t in (0.0, 0.2, 0.4, 0.6, 1.0, 0.8):
         feed(pipeline, ownship_frame(uav, t))

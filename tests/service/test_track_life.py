@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mavtrack.config import SourcesConfig, TrackerConfig
@@ -149,3 +151,8 @@ def test_an_imm_track_coasts_on_its_own_prediction() -> None:
     est = fly(p, Codec(1, 1), 0.0, 14.0, measure_until=10.0)
     assert TrackStatus(est[-1].status) is TrackStatus.COASTING
     assert np.isfinite(est[-1].lat) and est[-1].update_count == est[-2].update_count
+    # it reports the mode mix predicted to its time, drifting toward the chain's stationary one
+    coasting, last = np.array(est[-1].mode_probability[:3]), np.array(est[-2].mode_probability[:3])
+    assert np.isfinite(coasting).all() and math.isclose(coasting.sum(), 1.0, rel_tol=1e-5)
+    stationary = np.array([4 / 6, 1 / 6, 1 / 6])
+    assert np.linalg.norm(coasting - stationary) < np.linalg.norm(last - stationary)
