@@ -83,6 +83,11 @@ class OwnshipHistory:
         return len(self._fixes)
 
     @property
+    def times_s(self) -> tuple[float, ...]:
+        """The fixes' times, oldest first."""
+        return tuple(self._times)
+
+    @property
     def last_time_s(self) -> float | None:
         return self._times[-1] if self._times else None
 

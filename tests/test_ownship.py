@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from mavtrack.ownship import (
     FixRejection,
@@ -86,3 +88,23 @@ def test_history_is_bounded() -> None:
     assert len(h) == 3 and h.at(6.5) is OwnshipRefusal.BEFORE_HISTORY
     with pytest.raises(ValueError):
         OwnshipHistory(1, 1.0, 1.0)
+
+
+@given(
+    order=st.permutations(list(range(12))),
+    window=st.integers(2, 14),
+)
+def test_fixes_in_any_order_keep_a_sorted_window(order: list[int], window: int) -> None:
+    """Whatever order the fixes come in, the history is time-ordered and bounded, holds only
+    fixes it was given, and once it has room for all of them it is the in-order history."""
+    h = OwnshipHistory(window, max_gap_s=10.0, max_extrapolation_s=0.5)
+    for k in order:
+        h.add(fix(0.5 * k, [k, 0, 0], [2, 0, 0]))
+        times = list(h.times_s)
+        assert times == sorted(set(times)) and len(times) <= window
+        assert all(t / 0.5 in order for t in times)
+    if window >= len(order):
+        assert list(h.times_s) == [0.5 * k for k in range(12)]
+        np.testing.assert_allclose(state(h, 2.25).position_enu_m, [4.5, 0, 0])
+    else:
+        assert h.last_time_s == 5.5  # the newest is always kept
