@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -219,3 +220,35 @@ def test_the_maneuver_mode_follows_a_push_over_no_turning_mode_models() -> None:
     mean = mu[4][:, push_over].mean(axis=(0, 1))
     assert mean[3] > mean[1] + mean[2]  # maneuver rather than a turn
     assert mu[4][:, (t > 50) & (t < 190), 3].mean() < 0.05  # and not on the straight climb
+
+
+def test_the_one_track_path_is_the_stack_with_a_sensor_rotation_and_four_modes() -> None:
+    """imm_one.py against the stacked cycle: a sensor frame turned from the state's (as the
+    service has it, 30 km from the frame's origin), every mode, a gated outlier."""
+    from mavtrack.geodesy import enu_rotation
+
+    rng = np.random.default_rng(0)
+    params = ImmParams(modes=("cv", "right", "left", "maneuver"))
+    x = np.array([100.0, -380.0, 5.0, 2000.0, 30000.0, 500.0])
+    p0 = np.diag([100.0, 100.0, 100.0, 1e4, 1e4, 1e4])
+    rotation = enu_rotation(-35.2, 149.4) @ enu_rotation(-35.36, 149.16).T
+    one, stack = imm_start(x, p0, params), imm_start(x[None], p0[None], params)
+    r = np.diag([100.0, 0.005**2, 0.005**2])
+    gated = []
+    for k in range(60):
+        x[3:] += x[:3]
+        e, n, u = rotation @ x[3:]
+        z = np.array([math.hypot(e, n, u), math.atan2(e, n), math.atan2(u, math.hypot(e, n))])
+        z += rng.normal(0.0, [10.0, 0.005, 0.005])
+        if k == 40:
+            z[0] += 5000.0  # an outlier: gated by both
+        d = np.zeros(3)
+        one, rep = imm_step(one, 1.0, z, r, d, params, rotation)
+        stack, srep = imm_step(stack, 1.0, z[None], r[None], d[None], params, rotation[None])
+        assert rep.mode_probabilities.shape == (4,) and bool(rep.gated) == bool(srep.gated[0])
+        gated.append(bool(rep.gated))
+        np.testing.assert_allclose(one.x, stack.x[0], rtol=1e-10, atol=1e-8)
+        np.testing.assert_allclose(one.p, stack.p[0], rtol=1e-10, atol=1e-8)
+        np.testing.assert_allclose(one.mode_probabilities, stack.mode_probabilities[0], atol=1e-12)
+        assert float(rep.nis) == pytest.approx(float(srep.nis[0]), rel=1e-10)
+    assert gated[40] and sum(gated) == 1
