@@ -143,10 +143,7 @@ def replay(path: str | Path, cfg: TrackerConfig) -> ReplayResult:
                 (sent,) = wire.decode(wire.encode(message)).frames
                 result.estimates.append(estimate_fields(sent.message))
     result.defect = reader.defect
-    rej = reader.rejected
-    result.rejected_records = {
-        k: getattr(rej, k) for k in rej.__dataclass_fields__ if getattr(rej, k)
-    }
+    result.rejected_records = reader.rejected.nonzero()
     result.counters = pipeline.counters()
     result.unknown_ids = Counter(reader.unknown_ids)
     result.records_by_version = Counter(reader.records_by_version)

@@ -13,11 +13,11 @@ from enum import IntEnum
 import numpy as np
 
 from .filter import FilterParams, FilterState, StepReport, start, step
-from .filter.ekf import predict
+from .filter.ekf import predict_relative
 from .filter.health import healthy
-from .filter.imm import ImmParams, ImmReport, ImmState, imm_predict, imm_start, imm_step
+from .filter.imm import ImmParams, ImmReport, ImmState, imm_predict_modes, imm_start, imm_step
 from .filter.initiation import single_point, two_point
-from .filter.models import Array, observer_control, process_noise, transition_matrix
+from .filter.models import Array
 
 
 class TrackStatus(IntEnum):
@@ -104,7 +104,7 @@ class Track:
             self._state, irep = imm_step(
                 self._state, dt_s, z, r, displacement, self.imm, sensor_rotation
             )
-            modes = tuple(float(m) for m in irep.mode_probabilities)
+            modes = tuple(irep.mode_probabilities.tolist())
             rep = irep
         else:
             self._state, rep = step(
@@ -140,17 +140,11 @@ class Track:
         modes: tuple[float, ...] = ()
         if isinstance(self._state, ImmState):
             assert self.imm is not None
-            x, p = imm_predict(self._state, dt, displacement, self.imm)
-            switching, _, _ = self.imm.models(dt)  # the mode mix predicted to time_s
-            modes = tuple(float(m) for m in self._state.mode_probabilities.dot(switching))
+            x, p, mix = imm_predict_modes(self._state, dt, displacement, self.imm)
+            modes = tuple(mix.tolist())  # the mode mix predicted to time_s
         else:
-            x, p = predict(
-                self._state.x,
-                self._state.p,
-                transition_matrix(dt),
-                process_noise(dt, self.params.sigma_w_mps2),
-                observer_control(displacement),
-            )
+            w = self.params.sigma_w_mps2**2  # nominal Q: no fudge factor on a coast
+            x, p = predict_relative(self._state.x, self._state.p, dt, w, displacement)
         self.status = status
         nan = float("nan")
         return TrackOutput(
@@ -161,13 +155,13 @@ class Track:
         self, time_s: float, z: Array, r: Array, observer_enu_m: Array, rotation: Array | None
     ) -> TrackOutput:
         first = self._pending
-        if self.params.initiation == "two_point" and (first is None or time_s <= first.time_s):
-            # the first of two: report a position-only estimate (at rest, wide velocity)
-            self._pending = _Pending(time_s, z, r, observer_enu_m, rotation)
-            x, p = single_point(z, r, self.params.init_speed_sigma_mps, rotation)
-            self.update_count = 1
-            return self._initiation_output(time_s, TrackStatus.INITIATING, x, p)
-        if first is not None and self.params.initiation == "two_point":
+        if self.params.initiation == "two_point":
+            if first is None or time_s <= first.time_s:
+                # the first of two: report a position-only estimate (at rest, wide velocity)
+                self._pending = _Pending(time_s, z, r, observer_enu_m, rotation)
+                x, p = single_point(z, r, self.params.init_speed_sigma_mps, rotation)
+                self.update_count = 1
+                return self._initiation_output(time_s, TrackStatus.INITIATING, x, p)
             x, p = two_point(
                 first.z,
                 first.r,
@@ -188,7 +182,7 @@ class Track:
         self._last_time_s, self._last_observer_enu_m = time_s, observer_enu_m
         modes: tuple[float, ...] = ()
         if isinstance(self._state, ImmState):  # the IMM starts at its chain's stationary mix
-            modes = tuple(float(m) for m in self._state.mode_probabilities)
+            modes = tuple(self._state.mode_probabilities.tolist())
         return self._initiation_output(time_s, TrackStatus.TRACKING, x, p, modes)
 
     def _initiation_output(

@@ -92,6 +92,18 @@ class MonteCarloData:
     z: Array  # (N, T, 3) [range_m, bearing_rad, elevation_rad]
     sigmas: Array  # (3,) [range_m, bearing_rad, elevation_rad], 1 sigma
 
+    @property
+    def relative_enu_m(self) -> Array:
+        """(N, T, 3) the target's position relative to the observer: the state's R."""
+        rel: Array = self.target_enu_m - self.observer_enu_m
+        return rel
+
+    @property
+    def state(self) -> Array:
+        """(N, T, 6) the true state ``[v, R]`` (22)."""
+        out: Array = np.concatenate([self.target_vel_enu_mps, self.relative_enu_m], axis=-1)
+        return out
+
 
 def monte_carlo(cfg: ScenarioConfig, runs: int, seed: int) -> MonteCarloData:
     if runs < 1:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from mavtrack.config import ScenarioConfig, TrackerConfig
 from mavtrack.mavlink import Codec, TlogWriter, dialect
-from mavtrack.mavlink.tlog import packet_length
+from mavtrack.mavlink.codec import packet_length
 
 from .timing import Timing, measure
 

@@ -23,11 +23,10 @@ import numpy as np
 from sim.scenario import monte_carlo
 
 from ..config import ScenarioConfig
-from ..filter import run, run_imm
 from .consistency import Average, Consistency, consistency
 from .convergence import Array
 from .crb import Bound, posterior_crb
-from .montecarlo import ScenarioResult, evaluate, measurement_covariances, rmse_over_time
+from .montecarlo import ScenarioResult, evaluate, rmse_over_time, run_filter
 from .report import format_table, to_json
 
 METHODS = ("paper", "imm")
@@ -63,25 +62,19 @@ def compare(
     if unknown:
         raise ValueError(f"unknown method(s) {unknown}: expected some of {list(METHODS)}")
     data = monte_carlo(cfg, runs, seed)
-    args = (data.times_s, data.z, measurement_covariances(data), data.observer_enu_m)
     out: dict[str, MethodRun] = {}
     for method in methods:
-        modes: Array | None = None
-        names: tuple[str, ...] = ()
-        if method == "imm":
-            imm_params = cfg.filter.imm_params()
-            imm = run_imm(*args, imm_params, store_covariance=True)
-            filtered, modes, names = imm.batch, imm.mode_probabilities, imm_params.modes
-        else:
-            filtered = run(*args, cfg.filter.params(), store_covariance=True)
         method_cfg = cfg.model_copy(
             update={"filter": cfg.filter.model_copy(update={"method": method})}
         )
+        filtered, modes = run_filter(method_cfg, data, store_covariance=True)
+        names = method_cfg.filter.imm.modes if modes is not None else ()
         result = evaluate(method_cfg, seed, data, filtered)
         out[method] = MethodRun(method, result, consistency(result), modes, names)
-    return Comparison(
-        cfg, seed, posterior_crb(cfg), posterior_crb(cfg, cfg.filter.sigma_w_mps2), out
-    )
+    bound = posterior_crb(cfg)
+    same = cfg.filter.sigma_w_mps2 == bound.sigma_w_mps2  # the filters' plant noise is the truth's
+    model_bound = bound if same else posterior_crb(cfg, cfg.filter.sigma_w_mps2)
+    return Comparison(cfg, seed, bound, model_bound, out)
 
 
 def efficiency(result: ScenarioResult, bound: Bound) -> dict[str, dict[str, float | None]]:

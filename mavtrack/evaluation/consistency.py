@@ -67,9 +67,7 @@ def nees(result: ScenarioResult) -> Array:
     p = result.filtered.p
     if p is None:
         raise ValueError("NEES needs the covariances: run the filter with store_covariance=True")
-    d, x = result.data, result.filtered.x
-    truth = np.concatenate([d.target_vel_enu_mps, d.target_enu_m - d.observer_enu_m], axis=-1)
-    e = x - truth
+    e = result.filtered.x - result.data.state
     out = np.full(e.shape[:2], np.nan)
     has = np.isfinite(e).all(axis=-1) & np.isfinite(p).all(axis=(-1, -2))
     solved = np.linalg.solve(p[has], e[has][..., None])[..., 0]

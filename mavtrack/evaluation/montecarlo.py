@@ -12,9 +12,6 @@ from ..config import ScenarioConfig
 from ..filter import BatchResult, run, run_imm
 from .convergence import Array, BoolArray, Errors, errors, segment_convergence
 
-SEGMENTS = ("before", "after")
-PHASES = ("before", "during", "after")
-
 
 @dataclass(frozen=True)
 class ScenarioResult:
@@ -54,17 +51,20 @@ def run_scenario(
     cfg: ScenarioConfig, runs: int, seed: int, store_covariance: bool = False
 ) -> ScenarioResult:
     data = monte_carlo(cfg, runs, seed)
-    return evaluate(cfg, seed, data, run_filter(cfg, data, store_covariance))
+    filtered, _ = run_filter(cfg, data, store_covariance)
+    return evaluate(cfg, seed, data, filtered)
 
 
 def run_filter(
     cfg: ScenarioConfig, data: MonteCarloData, store_covariance: bool = False
-) -> BatchResult:
-    """The batched filter of ``cfg.filter.method`` ("paper" or "imm") over the data."""
+) -> tuple[BatchResult, Array | None]:
+    """The batched filter of ``cfg.filter.method`` ("paper" or "imm") over the data, and the
+    IMM's mode probabilities (N, T, M) (None for the paper's filter)."""
     args = (data.times_s, data.z, measurement_covariances(data), data.observer_enu_m)
     if cfg.filter.method == "imm":
-        return run_imm(*args, cfg.filter.imm_params(), store_covariance=store_covariance).batch
-    return run(*args, cfg.filter.params(), store_covariance=store_covariance)
+        imm = run_imm(*args, cfg.filter.imm_params(), store_covariance=store_covariance)
+        return imm.batch, imm.mode_probabilities
+    return run(*args, cfg.filter.params(), store_covariance=store_covariance), None
 
 
 def evaluate(
@@ -75,7 +75,7 @@ def evaluate(
         filtered.x[..., :3],
         filtered.x[..., 3:],
         data.target_vel_enu_mps,
-        data.target_enu_m - data.observer_enu_m,
+        data.relative_enu_m,
     )
     ev = cfg.evaluation
     tol = {
@@ -90,11 +90,9 @@ def evaluate(
 
 def rmse_over_time(result: ScenarioResult) -> tuple[Array, Array]:
     """Position (m) and velocity (m/s) RMSE over runs per step; NaN before the first estimate."""
-    d, x = result.data, result.filtered.x
-    pos_err = x[..., 3:] - (d.target_enu_m - d.observer_enu_m)
-    vel_err = x[..., :3] - d.target_vel_enu_mps
-    pos = np.sqrt(np.mean(np.sum(pos_err**2, axis=-1), axis=0))
-    vel = np.sqrt(np.mean(np.sum(vel_err**2, axis=-1), axis=0))
+    e = result.filtered.x - result.data.state
+    pos = np.sqrt(np.mean(np.sum(e[..., 3:] ** 2, axis=-1), axis=0))
+    vel = np.sqrt(np.mean(np.sum(e[..., :3] ** 2, axis=-1), axis=0))
     return pos, vel
 
 

@@ -248,7 +248,7 @@ def _course(fig: Any, run: _Run) -> None:
 
 def _elevation(fig: Any, run: _Run) -> None:
     r = run.result
-    truth = elevation_deg(r.data.target_enu_m - r.data.observer_enu_m)
+    truth = elevation_deg(r.data.relative_enu_m)
     estimate = elevation_deg(r.filtered.x[..., 3:])
     tol = r.cfg.evaluation.elevation_tolerance_deg
     _value_and_error(fig, run, truth, estimate, estimate - truth, "elevation", "deg", tol)

@@ -29,11 +29,6 @@ class BatchResult(NamedTuple):
     gated: BoolArray  # (N, T)
 
 
-def first_estimate_index(params: FilterParams) -> int:
-    """Index of the first measurement that yields an estimate."""
-    return 1 if params.initiation == "two_point" else 0
-
-
 def initiate(
     times_s: Array, z: Array, r: Array, observer_enu_m: Array, params: FilterParams
 ) -> tuple[int, Array, Array]:

@@ -279,8 +279,17 @@ def imm_predict(
 ) -> tuple[Array, Array]:
     """The IMM's combined prediction ``dt_s`` ahead without a measurement (a coasting track):
     each mode's prediction from its mixed start, combined with the predicted probabilities."""
+    x, p, _ = imm_predict_modes(state, dt_s, observer_displacement_enu_m, params)
+    return x, p
+
+
+def imm_predict_modes(
+    state: ImmState, dt_s: float, observer_displacement_enu_m: Array, params: ImmParams
+) -> tuple[Array, Array, Array]:
+    """:func:`imm_predict` and the mode probabilities it predicts, ``c = mu Pi(dt)``."""
     c, x_pred, p_pred = _predict_modes(state, dt_s, observer_displacement_enu_m, params)
-    return moments(c, x_pred, p_pred)
+    x, p = moments(c, x_pred, p_pred)
+    return x, p, c
 
 
 def imm_step(

@@ -17,7 +17,7 @@ import numpy as np
 from . import maneuver
 from .ekf import _update_one
 from .imm import CV, ImmParams, ImmReport, ImmState
-from .models import Array
+from .models import Array, observer_control
 
 
 def _moments(weights: Array, xs: Array, ps: Array) -> tuple[Array, Array]:
@@ -67,8 +67,7 @@ def imm_step_one(
     # 1-2. mixing probabilities and each mode's mixed start
     c = mu.dot(pi)
     w = mu[:, None] * pi / c[None, :]  # w[i, j] = mu_i|j
-    u = np.zeros(6)
-    u[3:] = -np.asarray(observer_displacement_enu_m, dtype=np.float64)
+    u = observer_control(observer_displacement_enu_m)
     rotation = None if sensor_rotation is None else np.asarray(sensor_rotation)
     z = np.asarray(z, dtype=np.float64)
     r = np.asarray(r, dtype=np.float64)
@@ -104,11 +103,11 @@ def imm_step_one(
     else:
         mu_new, mode_x, mode_p = c, x_pred, p_pred
     x, p = _moments(mu_new, mode_x, mode_p)
-    window = maneuver.push(state.window, np.asarray(nis))
-    declared = maneuver.declared(window, params.base.thresholds)
+    window, statistic, gate_open = maneuver.push_one(state.window, nis, params.base.thresholds)
+    declared = np.asarray(gate_open)
     report = ImmReport(
         np.asarray(nis),
-        maneuver.statistic(window),
+        np.asarray(statistic),
         np.asarray(mu_new[CV] < 0.5),
         np.asarray(accepted),
         np.asarray(gated),

@@ -52,6 +52,17 @@ def push(state: Window, nis: Array) -> Window:
     return Window(values, filled)
 
 
+def push_one(state: Window, nis: float, thresholds: Array) -> tuple[Window, float, bool]:
+    """:func:`push`, :func:`statistic` and :func:`declared` for one track, in Python scalars
+    (numpy's per-call overhead on 0-d arrays would be most of a one-track step's time)."""
+    size = state.values.shape[-1]
+    values = [*state.values.tolist()[1:], nis]
+    filled = min(int(state.filled) + 1, size)
+    total = sum(values)  # in order, as np.sum adds so few values
+    flag = total >= float(thresholds[max(filled, 1) - 1])
+    return Window(np.array(values), np.array(filled, dtype=np.int64)), total, flag
+
+
 def statistic(state: Window) -> Array:
     """d (52): the sum of the NIS values in the window."""
     return np.asarray(np.sum(state.values, axis=-1), dtype=np.float64)

@@ -98,13 +98,8 @@ def _step_one(
     nis = float(upd.nis)
     gated = nis > params.gate_nis and not in_maneuver
     x, p = (x_pred, p_pred) if gated else (upd.x, upd.p)
-    # the window (53) and its test (52), as maneuver.push / statistic / declared do it
-    size = state.window.values.shape[-1]
-    values = [*state.window.values.tolist()[1:], nis]
-    filled = min(int(state.window.filled) + 1, size)
-    statistic = sum(values)  # in order, as np.sum adds so few values
-    declared = statistic >= float(params.thresholds[max(filled, 1) - 1])
-    window = maneuver.Window(np.array(values), np.array(filled, dtype=np.int64))
+    # the window (53) and its test (52)
+    window, statistic, declared = maneuver.push_one(state.window, nis, params.thresholds)
     flag = _TRUE if declared else _FALSE
     report = StepReport(
         upd.nis,

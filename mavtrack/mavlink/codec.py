@@ -14,7 +14,13 @@ from dataclasses import dataclass
 from typing import Any, Final
 
 from mavtrack.mavlink.generated import mavtrack as dialect
-from mavtrack.mavlink.signing import SignatureVerifier, SigningKey, signing_timestamp
+from mavtrack.mavlink.signing import (
+    IFLAG_SIGNED,
+    SIGNATURE_LEN,
+    SignatureVerifier,
+    SigningKey,
+    signing_timestamp,
+)
 
 # A generated message object (``dialect.MAVLink_*_message``); its fields are plain attributes.
 # The generated module is not type-checked, so this is ``Any`` by necessity.
@@ -22,6 +28,24 @@ Message = Any
 
 MAVLINK2_MAGIC: Final = 0xFD  # first byte of every MAVLink 2 frame
 MAVLINK1_MAGIC: Final = 0xFE
+# MAVLink 2: magic, len, incompat_flags, compat_flags, seq, sysid, compid, msgid[3]; crc[2].
+_V2_OVERHEAD: Final = 10 + 2
+# MAVLink 1: magic, len, seq, sysid, compid, msgid; crc[2].
+_V1_OVERHEAD: Final = 6 + 2
+
+
+def packet_length(head: bytes) -> int | None:
+    """Total length of the MAVLink packet whose first bytes are ``head``.
+
+    Needs 3 bytes for MAVLink 2 (magic, payload length, incompat flags) and 2 for MAVLink 1;
+    None if ``head`` is too short or does not start with a MAVLink magic byte.
+    """
+    if len(head) >= 3 and head[0] == MAVLINK2_MAGIC:
+        signature = SIGNATURE_LEN if head[2] & IFLAG_SIGNED else 0
+        return _V2_OVERHEAD + head[1] + signature
+    if len(head) >= 2 and head[0] == MAVLINK1_MAGIC:
+        return _V1_OVERHEAD + head[1]
+    return None
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,13 +102,13 @@ class RejectCounts:
             + self.replayed
         )
 
+    def nonzero(self) -> dict[str, int]:
+        """The reasons with a count, by name, in field order."""
+        counts = {name: getattr(self, name) for name in _REJECT_FIELDS}
+        return {name: n for name, n in counts.items() if n}
+
     def __add__(self, other: RejectCounts) -> RejectCounts:
-        return RejectCounts(
-            *(
-                getattr(self, f.name) + getattr(other, f.name)
-                for f in dataclasses.fields(RejectCounts)
-            )
-        )
+        return RejectCounts(*(getattr(self, f) + getattr(other, f) for f in _REJECT_FIELDS))
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,8 +193,8 @@ class Codec:
         Raises ValueError if a field does not fit its wire type (an out-of-range integer, a
         float beyond float32, an array of the wrong length): that is a bug in the caller.
         """
-        if now_unix_usec is None and self._clock is not None:
-            now_unix_usec = self._clock()
+        if now_unix_usec is None and self._clock is not None and self._verifier is not None:
+            now_unix_usec = self._clock()  # only signing reads the time
         if self._verifier is not None and now_unix_usec is not None:
             sig = self._tx.signing
             sig.timestamp = max(sig.timestamp, signing_timestamp(now_unix_usec))
@@ -187,8 +211,8 @@ class Codec:
         With a signing key, a frame must carry a genuine signature newer than its stream's last
         (and, with ``now_unix_usec``, a new stream must not be over a minute old).
         """
-        if now_unix_usec is None and self._clock is not None:
-            now_unix_usec = self._clock()
+        if now_unix_usec is None and self._clock is not None and self._verifier is not None:
+            now_unix_usec = self._clock()  # only the signature check reads the time
         now = signing_timestamp(now_unix_usec) if now_unix_usec is not None else None
         single = self._decode_single(datagram, now)
         if single is not None:
@@ -231,19 +255,7 @@ class Codec:
         parser; anything else (several frames, junk, a bad CRC, an unknown id) returns None
         and goes the general way, which classifies it.
         """
-        n = len(datagram)
-        if n < 8:
-            return None
-        magic = datagram[0]
-        if magic == MAVLINK2_MAGIC:
-            if n < 12:
-                return None
-            expected = 12 + datagram[1] + (13 if datagram[2] & 0x01 else 0)
-        elif magic == MAVLINK1_MAGIC:
-            expected = 8 + datagram[1]
-        else:
-            return None
-        if n != expected:
+        if packet_length(datagram) != len(datagram):  # not exactly one frame (or not MAVLink)
             return None
         try:
             m = self._mav.decode(bytearray(datagram))
@@ -253,8 +265,10 @@ class Codec:
             return None
         if self._verifier is not None:
             reason = self._verifier.check(datagram, now)
-            if reason is not None:
-                return None  # the general path counts it
+            if reason is not None:  # counted here: the general path would find the same
+                rejected = RejectCounts(**{reason: 1})
+                self._rejected_total = self._rejected_total + rejected
+                return DecodeResult((), rejected)
         self._frames_total += 1
         return DecodeResult((Frame(m, bytes(datagram)),), _NO_REJECTS)
 

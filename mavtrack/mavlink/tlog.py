@@ -29,30 +29,11 @@ from mavtrack.mavlink.codec import (
     DecodeResult,
     Message,
     RejectCounts,
+    packet_length,
 )
 
 TIMESTAMP: Final = struct.Struct(">Q")
 _UINT64_MAX: Final = 2**64 - 1
-# MAVLink 2: magic, len, incompat_flags, compat_flags, seq, sysid, compid, msgid[3]; crc[2].
-_V2_OVERHEAD: Final = 10 + 2
-_V2_SIGNATURE_LEN: Final = 13
-_V2_FLAG_SIGNED: Final = 0x01
-# MAVLink 1: magic, len, seq, sysid, compid, msgid; crc[2].
-_V1_OVERHEAD: Final = 6 + 2
-
-
-def packet_length(head: bytes) -> int | None:
-    """Total length of the MAVLink packet whose first bytes are ``head``.
-
-    Needs 3 bytes for MAVLink 2 (magic, payload length, incompat flags) and 2 for MAVLink 1;
-    None if ``head`` is too short or does not start with a MAVLink magic byte.
-    """
-    if len(head) >= 3 and head[0] == MAVLINK2_MAGIC:
-        signature = _V2_SIGNATURE_LEN if head[2] & _V2_FLAG_SIGNED else 0
-        return _V2_OVERHEAD + head[1] + signature
-    if len(head) >= 2 and head[0] == MAVLINK1_MAGIC:
-        return _V1_OVERHEAD + head[1]
-    return None
 
 
 class TlogWriter:
@@ -209,7 +190,8 @@ class TlogReader:
     def _count(self, data: bytes, offset: int, rejected: RejectCounts) -> None:
         packet = offset + TIMESTAMP.size
         self.records_by_version[1 if data[packet] == MAVLINK1_MAGIC else 2] += 1
-        self.rejected = self.rejected + rejected
+        if rejected.frames or rejected.junk_bytes:  # nothing rejected adds nothing: skip the sum
+            self.rejected = self.rejected + rejected
         if rejected.unknown_message_id:
             self.unknown_ids[_message_id(data, packet)] += 1
 

@@ -88,7 +88,7 @@ class TrackerService:
         result = self.codec.decode(data)
         now_s = self._clock_s()
         if result.rejected.frames or result.rejected.junk_bytes:
-            for reason, n in _nonzero(result.rejected).items():
+            for reason, n in result.rejected.nonzero().items():
                 self.log.log(f"decode:{reason}", f"rejected {n} x {reason} (decode)", now_s)
         for frame in result.frames:
             if self.tlog is not None:
@@ -108,7 +108,7 @@ class TrackerService:
         return {
             "datagrams": self.datagrams,
             "frames": self.codec.frames_total,
-            "decode_rejected": _nonzero(self.codec.rejected_total),
+            "decode_rejected": self.codec.rejected_total.nonzero(),
             **self.pipeline.counters(),
             "links": {name: vars(link.counters) for name, link in links.items()},
         }
@@ -127,10 +127,6 @@ class TrackerService:
             estimates_sent=self.pipeline.estimates_sent & 0xFFFFFFFF,
             tracks=min(self.pipeline.track_count, 0xFFFF),
         )
-
-
-def _nonzero(rejected: Any) -> dict[str, int]:
-    return {k: getattr(rejected, k) for k in rejected.__dataclass_fields__ if getattr(rejected, k)}
 
 
 async def _receive(service: TrackerService, inbound: UdpLink, outbound: UdpLink) -> None:

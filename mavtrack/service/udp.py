@@ -116,10 +116,6 @@ class UdpLink:
                     return self.counters.datagrams_dropped_kernel
         return self.counters.datagrams_dropped_kernel
 
-    @property
-    def peer(self) -> Address | None:
-        return self._peer
-
     def send(self, data: bytes) -> bool:
         """Send one datagram to the peer; False (counted) when there is none yet."""
         if self._transport is None or self._transport.is_closing():
