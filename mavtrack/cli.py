@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
-from .config import ConfigError, TrackerConfig, from_overrides, load_scenario, load_tracker
+from .config import ConfigError, TrackerConfig, load_scenario, load_tracker
 from .mavlink.signing import SigningKey, load_key
 
 
@@ -82,9 +82,7 @@ def _write_json(path: Path, data: object) -> None:
 
 def _tracker_config(args: argparse.Namespace) -> TrackerConfig:
     """--config (or the built-in defaults, which are config/tracker.toml's), then --set."""
-    if args.config is not None:
-        return load_tracker(args.config, args.set)
-    return from_overrides(TrackerConfig, args.set)
+    return load_tracker(args.config, args.set)
 
 
 def _signing_key(args: argparse.Namespace) -> SigningKey | None:

@@ -273,15 +273,19 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
     node[leaf] = value
 
 
-def from_overrides(model: type[M], overrides: Sequence[str]) -> M:
-    """The model's defaults with ``overrides`` (KEY=VALUE) applied and validated."""
-    data: dict[str, Any] = {}
+def _validate(data: dict[str, Any], model: type[M], overrides: Sequence[str], where: str) -> M:
+    """``data`` with ``overrides`` (KEY=VALUE) applied, validated; problems say ``where``."""
     for assignment in overrides:
         apply_override(data, assignment)
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(f"--set: {_describe(exc, model)}") from exc
+        raise ConfigError(f"{where}: {_describe(exc, model)}") from exc
+
+
+def from_overrides(model: type[M], overrides: Sequence[str]) -> M:
+    """The model's defaults with ``overrides`` (KEY=VALUE) applied and validated."""
+    return _validate({}, model, overrides, "--set")
 
 
 def load(path: str | Path, model: type[M], overrides: Sequence[str] = ()) -> M:
@@ -293,12 +297,7 @@ def load(path: str | Path, model: type[M], overrides: Sequence[str] = ()) -> M:
         raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
-    for assignment in overrides:
-        apply_override(data, assignment)
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(f"{path}: {_describe(exc, model)}") from exc
+    return _validate(data, model, overrides, str(path))
 
 
 class OwnshipConfig(_Model):
@@ -380,7 +379,11 @@ class TrackerConfig(_Model):
     service: ServiceConfig = ServiceConfig()
 
 
-def load_tracker(path: str | Path, overrides: Sequence[str] = ()) -> TrackerConfig:
+def load_tracker(path: str | Path | None, overrides: Sequence[str] = ()) -> TrackerConfig:
+    """The tracker's file (None: the built-in defaults, which are config/tracker.toml's), then
+    ``overrides``."""
+    if path is None:
+        return from_overrides(TrackerConfig, overrides)
     return load(path, TrackerConfig, overrides)
 
 

@@ -22,7 +22,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from .config import TrackerConfig, from_overrides, load_scenario, load_tracker
+from .config import load_scenario, load_tracker
 from .evaluation.report import format_table
 from .mavlink import TARGET_MEASUREMENT, TRACK_ESTIMATE, TlogReader
 
@@ -145,10 +145,7 @@ def run_demo(
     """Run the three processes; ``tracker_config`` and ``tracker_set`` go to ``mavtrack serve``
     as its ``--config`` and ``--set`` (``filter.method="imm"`` runs the IMM)."""
     cfg = load_scenario(scenario)  # fail early, with the config's own error, on a bad file
-    if tracker_config is not None:  # and on a bad tracker configuration
-        load_tracker(tracker_config, tracker_set)
-    else:
-        from_overrides(TrackerConfig, tracker_set)
+    load_tracker(tracker_config, tracker_set)  # and on a bad tracker configuration
     outdir.mkdir(parents=True, exist_ok=True)
     extra = ("--ownship-tlog", str(ownship_tlog)) if ownship_tlog is not None else ()
     serve_extra: tuple[str, ...] = ("--config", str(tracker_config)) if tracker_config else ()

@@ -14,7 +14,7 @@ leg a filter within 1.5 is close to it.
 
 from __future__ import annotations
 
-import math
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +27,7 @@ from .consistency import Average, Consistency, consistency
 from .convergence import Array
 from .crb import Bound, posterior_crb
 from .montecarlo import ScenarioResult, evaluate, rmse_over_time, run_filter
-from .report import format_table, to_json
+from .report import fmt_s, format_table, series, to_json
 
 METHODS = ("paper", "imm")
 
@@ -52,6 +52,12 @@ class Comparison:
     @property
     def runs(self) -> int:
         return next(iter(self.methods.values())).result.runs
+
+    @functools.cached_property
+    def reports(self) -> dict[str, dict[str, Any]]:
+        """:func:`method_json` of every method, in the order run, computed once (the text and
+        the JSON are both made of it)."""
+        return {name: method_json(self, name) for name in self.methods}
 
 
 def compare(
@@ -94,19 +100,15 @@ def efficiency(result: ScenarioResult, bound: Bound) -> dict[str, dict[str, floa
     return out
 
 
-def _series(values: Array) -> list[float | None]:
-    return [float(v) if math.isfinite(v) else None for v in values.tolist()]
-
-
 def _average_json(avg: Average) -> dict[str, Any]:
-    return {**avg.summary(), "values": _series(avg.values)}
+    return {**avg.summary(), "values": series(avg.values)}
 
 
 def _bound_json(bound: Bound) -> dict[str, Any]:
     return {
         "sigma_w_mps2": bound.sigma_w_mps2,
-        "position_m": _series(bound.position_m),
-        "velocity_mps": _series(bound.velocity_mps),
+        "position_m": series(bound.position_m),
+        "velocity_mps": series(bound.velocity_mps),
     }
 
 
@@ -116,7 +118,7 @@ def method_json(comp: Comparison, method: str) -> dict[str, Any]:
     modes = None
     if m.mode_probabilities is not None:
         mean = np.mean(m.mode_probabilities, axis=0)
-        modes = {name: _series(mean[:, i]) for i, name in enumerate(m.mode_names)}
+        modes = {name: series(mean[:, i]) for i, name in enumerate(m.mode_names)}
     return {
         **to_json(m.result),
         "method": method,
@@ -135,7 +137,7 @@ def method_json(comp: Comparison, method: str) -> dict[str, Any]:
 
 def comparison_json(comp: Comparison) -> list[dict[str, Any]]:
     """One object per method, in the order they were run."""
-    return [method_json(comp, method) for method in comp.methods]
+    return list(comp.reports.values())
 
 
 def _ratio(v: float | None) -> str:
@@ -150,8 +152,7 @@ def _median_s(report: dict[str, Any], segment: str) -> str:
     seg = report["convergence"].get(segment)
     if seg is None:
         return "-"
-    v = seg["total"]["median_s"]
-    return "never" if v is None else f"{v:.0f}"
+    return fmt_s(seg["total"]["median_s"])
 
 
 def _sigma(bound: Bound) -> str:
@@ -162,7 +163,7 @@ def _sigma(bound: Bound) -> str:
 
 def format_comparison(comp: Comparison) -> str:
     """The text `mavtrack compare` prints for one scenario: each method, then a summary."""
-    reports = {name: method_json(comp, name) for name in comp.methods}
+    reports = comp.reports
     lines = [f"=== {comp.cfg.name}: {comp.cfg.description}".rstrip(": ")]
     same_bound = comp.bound.sigma_w_mps2 == comp.model_bound.sigma_w_mps2
     for name, report in reports.items():
@@ -184,13 +185,14 @@ def format_comparison(comp: Comparison) -> str:
             inside = ", ".join(
                 f"{k} {_share(v)}" for k, v in avg.inside.items() if k != "all" and v is not None
             )
-            median = "-" if avg.summary()["median"] is None else f"{avg.summary()['median']:.2f}"
+            m_value = avg.summary()["median"]
+            median = "-" if m_value is None else f"{m_value:.2f}"
             lines.append(
                 f"average {label} ({avg.dof} dof): inside [{avg.band[0]:.2f}, {avg.band[1]:.2f}] "
                 f"on {_share(avg.inside['all'])} of steps ({inside}); median {median}"
             )
     lines += ["", f"summary: {comp.cfg.name}, {comp.runs} runs, seed {comp.seed}"]
-    lines += summary_lines(comp, reports)
+    lines += summary_lines(comp)
     return "\n".join(lines)
 
 
@@ -200,9 +202,7 @@ SUMMARY_HEADER = (
 )
 
 
-def summary_lines(
-    comp: Comparison, reports: dict[str, dict[str, Any]] | None = None, prefix: str = ""
-) -> list[str]:
+def summary_lines(comp: Comparison, prefix: str = "") -> list[str]:
     """The summary table: a header, then a line per method, each after ``prefix``.
 
     Columns: median total convergence before and after the turn (s from the start), median
@@ -210,10 +210,8 @@ def summary_lines(
     and velocity before and after, and the share of steps whose average NEES and NIS are
     inside their 95% bands.
     """
-    if reports is None:
-        reports = {name: method_json(comp, name) for name in comp.methods}
     lines = [" " * len(prefix) + SUMMARY_HEADER]
-    for name, report in reports.items():
+    for name, report in comp.reports.items():
         eff = report["efficiency"]
         before = eff.get("before", {})
         after = eff.get("after", {})
@@ -232,5 +230,4 @@ def summary_lines(
 def _delay_s(report: dict[str, Any]) -> str:
     if "during" not in report["maneuver_flags"]:
         return "-"  # no maneuver in the scenario
-    v = report["maneuver_flags"]["detection_delay_s"]["median_s"]
-    return "never" if v is None else f"{v:.0f}"
+    return fmt_s(report["maneuver_flags"]["detection_delay_s"]["median_s"])

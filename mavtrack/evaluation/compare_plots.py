@@ -31,21 +31,12 @@ from sim.scenario import target_mover
 
 from .compare import Comparison
 from .montecarlo import rmse_over_time
-from .plots import write_figures
+from .plots import TURN_SHADE, new_figure, save_figure, write_figures
 
 __all__ = ["COMPARISON_FIGURES", "write_comparison_figures", "write_sweep_figure"]
 
 COMPARISON_FIGURES = ("rmse_bound", "consistency", "modes")
 _COLORS = {"paper": "tab:blue", "imm": "tab:orange"}
-_DPI = 120
-
-
-def _figure(**kwargs: Any) -> Any:
-    try:
-        from matplotlib.figure import Figure
-    except ImportError as exc:
-        raise RuntimeError("figures need matplotlib: pip install 'mavtrack[plots]'") from exc
-    return Figure(layout="constrained", **kwargs)
 
 
 def _shade_maneuvers(ax: Any, comp: Comparison, label: bool = True) -> None:
@@ -53,9 +44,7 @@ def _shade_maneuvers(ax: Any, comp: Comparison, label: bool = True) -> None:
         ax.axvspan(
             start_s,
             max(end_s, start_s + 0.5),
-            color="0.5",
-            alpha=0.15,
-            linewidth=0,
+            **TURN_SHADE,
             label="true maneuver" if label and n == 0 else None,
         )
 
@@ -156,11 +145,10 @@ def write_comparison_figures(comp: Comparison, outdir: Path) -> list[Path]:
     for name in COMPARISON_FIGURES:
         if name == "modes" and "imm" not in comp.methods:
             continue
-        fig = _figure(figsize=(9.0, 6.0))
+        fig = new_figure(figsize=(9.0, 6.0))
         _DRAW[name](fig, comp)
         path = folder / f"{name}.png"
-        fig.savefig(path, dpi=_DPI)
-        fig.clear()
+        save_figure(fig, path)
         written.append(path)
     for method, m in comp.methods.items():
         written += write_figures(m.result, folder / method)
@@ -176,7 +164,7 @@ def write_sweep_figure(
     time grid and with its own bound, drawn once if every value has the same one.
     """
     first = comparisons[0]
-    fig = _figure(figsize=(9.0, 7.0))
+    fig = new_figure(figsize=(9.0, 7.0))
     top, bottom = fig.subplots(2, 1, sharex=True)
     cmap = _colormap()
     for ax in (top, bottom):
@@ -215,8 +203,7 @@ def write_sweep_figure(
     folder = Path(outdir) / first.cfg.name
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"sweep_{key}.png"
-    fig.savefig(path, dpi=_DPI)
-    fig.clear()
+    save_figure(fig, path)
     return path
 
 

@@ -85,19 +85,10 @@ def segment_convergence(
     segment: BoolArray,
 ) -> dict[str, Array]:
     """Convergence times (N,) for course, speed, elevation, and total (all three at once)."""
+    errors = dict(zip(QUANTITIES, (err.course_deg, err.speed_mps, err.elevation_deg), strict=True))
     out = {
-        "course": convergence_times_s(
-            err.course_deg <= tolerances["course"], times_s, segment, np.isfinite(err.course_deg)
-        ),
-        "speed": convergence_times_s(
-            err.speed_mps <= tolerances["speed"], times_s, segment, np.isfinite(err.speed_mps)
-        ),
-        "elevation": convergence_times_s(
-            err.elevation_deg <= tolerances["elevation"],
-            times_s,
-            segment,
-            np.isfinite(err.elevation_deg),
-        ),
+        q: convergence_times_s(e <= tolerances[q], times_s, segment, np.isfinite(e))
+        for q, e in errors.items()
     }
     # from the latest of the three on, all three hold to the end
     out["total"] = np.maximum.reduce([out[q] for q in QUANTITIES])

@@ -44,7 +44,7 @@ _TRUTH = {"color": "black", "linewidth": 1.6, "label": "truth"}
 _ESTIMATE = {"color": "tab:blue", "linewidth": 1.0, "label": "estimate"}
 _MEDIAN = {"color": "tab:orange", "linewidth": 1.0, "linestyle": ":"}
 _BAND = {"color": "tab:orange", "alpha": 0.25, "linewidth": 0}
-_TURN_SHADE = {"color": "0.5", "alpha": 0.15, "linewidth": 0}
+TURN_SHADE = {"color": "0.5", "alpha": 0.15, "linewidth": 0}  # a true maneuver, in every figure
 _TURN_LINE = {"color": "0.3", "linestyle": "--", "linewidth": 1.0}
 _DPI = 120
 
@@ -77,13 +77,25 @@ def _figure_class() -> Any:
     return Figure
 
 
+def new_figure(**kwargs: Any) -> Any:
+    """A matplotlib Figure (object API, no pyplot state), constrained layout; RuntimeError
+    when matplotlib is not installed."""
+    return _figure_class()(layout="constrained", **kwargs)
+
+
+def save_figure(fig: Any, path: Path) -> None:
+    """Write ``fig`` as a PNG at this project's resolution and free what it drew."""
+    fig.savefig(path, dpi=_DPI)
+    fig.clear()
+
+
 def write_figures(result: ScenarioResult, outdir: Path, run_index: int = 0) -> list[Path]:
     """Write the six figures for run ``run_index`` into ``outdir`` (created if needed).
 
     Returns the paths written, in the order of :data:`FIGURES`. Raises RuntimeError when
     matplotlib is not installed and IndexError for a run the result does not hold.
     """
-    figure = _figure_class()
+    _figure_class()  # fail early without matplotlib
     if not 0 <= run_index < result.runs:
         raise IndexError(f"run_index {run_index} is outside 0..{result.runs - 1}")
     x = result.filtered.x
@@ -98,12 +110,11 @@ def write_figures(result: ScenarioResult, outdir: Path, run_index: int = 0) -> l
     outdir.mkdir(parents=True, exist_ok=True)
     written = []
     for name in FIGURES:
-        fig = figure(figsize=(9.0, 6.0), layout="constrained")
+        fig = new_figure(figsize=(9.0, 6.0))
         _DRAW[name](fig, run)
         fig.suptitle(run.title)
         path = outdir / f"{name}.png"
-        fig.savefig(path, dpi=_DPI)
-        fig.clear()
+        save_figure(fig, path)
         written.append(path)
     return written
 
@@ -117,7 +128,7 @@ def _mark_turn(ax: Any, run: _Run, label: bool = True) -> None:
         return
     start_s, end_s = run.turn_s
     end_s = min(end_s, float(run.times_s[-1]))
-    ax.axvspan(start_s, end_s, **_TURN_SHADE, label="true turn" if label else None)
+    ax.axvspan(start_s, end_s, **TURN_SHADE, label="true turn" if label else None)
     ax.axvline(start_s, **_TURN_LINE, label="turn starts" if label else None)
     if end_s > start_s:
         ax.axvline(end_s, **_TURN_LINE | {"linestyle": ":"}, label="turn ends" if label else None)
@@ -125,10 +136,9 @@ def _mark_turn(ax: Any, run: _Run, label: bool = True) -> None:
 
 def _spread(ax: Any, run: _Run, t: Array, values: Array, what: str) -> None:
     """Monte Carlo median and 10-90% band of ``values`` (N, T) over runs."""
-    v = run.estimated(values)
     has = run.has_estimate
     lo, med, hi = np.full((3, t.size), np.nan)
-    lo[has], med[has], hi[has] = np.percentile(v[:, has], [10.0, 50.0, 90.0], axis=0)
+    lo[has], med[has], hi[has] = np.percentile(values[:, has], [10.0, 50.0, 90.0], axis=0)
     n = run.result.runs
     ax.fill_between(t, lo, hi, **_BAND, label=f"{what}: 10-90% of {n} runs")
     ax.plot(t, med, **_MEDIAN, label=f"{what}: median of {n} runs")

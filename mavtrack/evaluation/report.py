@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .convergence import QUANTITIES, summarize
+from .convergence import QUANTITIES, Array, summarize
 from .montecarlo import ScenarioResult, detection_delays_s, rmse_over_time
 
 ROWS = (*QUANTITIES, "total")
@@ -28,6 +28,11 @@ ROWS = (*QUANTITIES, "total")
 
 def _finite_or_none(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
+
+
+def series(values: Array) -> list[float | None]:
+    """A per-step array as JSON: floats, None where not finite."""
+    return [_finite_or_none(v) for v in values.tolist()]
 
 
 def to_json(result: ScenarioResult) -> dict[str, Any]:
@@ -64,15 +69,16 @@ def to_json(result: ScenarioResult) -> dict[str, Any]:
         "convergence": convergence,
         "rmse": {
             "time_s": t.tolist(),
-            "position_m": [_finite_or_none(v) for v in pos.tolist()],
-            "velocity_mps": [_finite_or_none(v) for v in vel.tolist()],
+            "position_m": series(pos),
+            "velocity_mps": series(vel),
             "mean": mean,
         },
         "maneuver_flags": flags,
     }
 
 
-def _fmt(v: float | None) -> str:
+def fmt_s(v: float | None) -> str:
+    """A time in whole seconds, "never" for None."""
     return "never" if v is None else f"{v:.0f}"
 
 
@@ -90,8 +96,8 @@ def format_table(report: dict[str, Any]) -> str:
         for q, s in rows.items():
             paper = "-" if s["paper_s"] is None else f"{s['paper_s']:.0f}"
             lines.append(
-                f"{seg:<8} {q:<10} {_fmt(s['median_s']):>7} {_fmt(s['p10_s']):>7} "
-                f"{_fmt(s['p90_s']):>7} {s['converged_fraction']:>6.0%} {paper:>6}"
+                f"{seg:<8} {q:<10} {fmt_s(s['median_s']):>7} {fmt_s(s['p10_s']):>7} "
+                f"{fmt_s(s['p90_s']):>7} {s['converged_fraction']:>6.0%} {paper:>6}"
             )
     lines.append("mean RMSE over the phase: position (m), velocity (m/s); share of steps flagged")
     for phase, m in report["rmse"]["mean"].items():
@@ -103,7 +109,8 @@ def format_table(report: dict[str, Any]) -> str:
     delay = report["maneuver_flags"]["detection_delay_s"]
     if delay["converged_fraction"] > 0:
         lines.append(
-            f"turn detected after {_fmt(delay['median_s'])} s (median; p10 {_fmt(delay['p10_s'])}, "
-            f"p90 {_fmt(delay['p90_s'])}) in {delay['converged_fraction']:.0%} of runs"
+            f"turn detected after {fmt_s(delay['median_s'])} s (median; "
+            f"p10 {fmt_s(delay['p10_s'])}, p90 {fmt_s(delay['p90_s'])}) "
+            f"in {delay['converged_fraction']:.0%} of runs"
         )
     return "\n".join(lines)
