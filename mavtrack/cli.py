@@ -195,13 +195,12 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _add_set(p: argparse.ArgumentParser) -> None:
+def _add_set(
+    p: argparse.ArgumentParser,
+    what: str = "override a value of the config file, e.g. filter.sigma_w_mps2=1.0",
+) -> None:
     p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a value of the config file, e.g. filter.sigma_w_mps2=1.0 (repeatable)",
+        "--set", action="append", default=[], metavar="KEY=VALUE", help=f"{what} (repeatable)"
     )
 
 
@@ -294,13 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--ownship-tlog", type=Path, help="fly the UAV along a recorded flight (as 'mavtrack sim')"
     )
     de.add_argument("--config", type=Path, help="the tracker's TOML (as 'mavtrack serve --config')")
-    de.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a value of the tracker's config, e.g. filter.method='\"imm\"' (repeatable)",
-    )
+    _add_set(de, "override a value of the tracker's config, e.g. filter.method='\"imm\"'")
     de.set_defaults(func=_demo)
 
     rp = sub.add_parser("replay", help="run the tracker over a tlog, or re-send it over UDP")

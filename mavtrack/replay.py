@@ -66,7 +66,7 @@ class ReplayResult:
 
     @property
     def measurements(self) -> int:
-        return int(self.by_type.get("MAVTRACK_TARGET_MEASUREMENT", 0))
+        return int(self.by_type.get(TARGET_MEASUREMENT, 0))
 
     @property
     def matches_recording(self) -> bool | None:

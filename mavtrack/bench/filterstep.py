@@ -92,7 +92,7 @@ class MavtrackRunner:
     def __init__(self, inputs: StepInputs) -> None:
         self.inputs = inputs
         self.params = plain_params(inputs.sigma_w_mps2)
-        self.dts = [0.0, *np.diff(inputs.times_s).tolist()]
+        self.dts = inputs.dts
 
     def run(self) -> tuple[Array, Array]:
         inp = self.inputs
@@ -123,7 +123,7 @@ class MavtrackCoreRunner:
     def __init__(self, inputs: StepInputs) -> None:
         self.inputs = inputs
         self.w = inputs.sigma_w_mps2**2
-        self.dts = [0.0, *np.diff(inputs.times_s).tolist()]
+        self.dts = inputs.dts
 
     def run(self) -> tuple[Array, Array]:
         inp = self.inputs

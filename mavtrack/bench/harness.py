@@ -127,34 +127,26 @@ def run_bench(
     return out
 
 
+def _version(name: str) -> str | None:
+    """The installed distribution's version, None if it is not installed."""
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
+
+
 def missing_peers() -> list[str]:
     """The peers' distributions that are not installed (the ``bench`` extra)."""
-    out = []
-    for name in ("filterpy", "stonesoup"):
-        try:
-            metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out.append(name)
-    return out
+    return [name for name in ("filterpy", "stonesoup") if _version(name) is None]
 
 
 def machine() -> dict[str, Any]:
-    def version(name: str) -> str | None:
-        try:
-            return metadata.version(name)
-        except metadata.PackageNotFoundError:
-            return None
-
     return {
         "cpus": os.cpu_count(),
         "platform": platform.platform(),
         "python": sys.version.split()[0],
-        **{name: version(name) for name in ("numpy", "pymavlink", "filterpy", "stonesoup")},
+        **{name: _version(name) for name in ("numpy", "pymavlink", "filterpy", "stonesoup")},
     }
-
-
-def _timing(seconds: tuple[float, ...]) -> dict[str, float]:
-    return {"min": min(seconds), "max": max(seconds)}
 
 
 def filter_step_json(f: StepFigure) -> dict[str, Any]:

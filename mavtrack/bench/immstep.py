@@ -22,7 +22,13 @@ from mavtrack.filter import ImmParams, imm_start, imm_step
 from mavtrack.filter.models import Array
 
 from .filterstep import Agreement, agreement, plain_params
-from .peers import StepInputs, _filterpy_h_jacobian, _filterpy_hx, _filterpy_residual
+from .peers import (
+    StepInputs,
+    _filterpy_h_jacobian,
+    _filterpy_hx,
+    _filterpy_residual,
+    filterpy_ekf,
+)
 from .timing import Timing, measure
 
 MU_TOLERANCE = 1e-6  # mode probabilities: absolute
@@ -38,7 +44,7 @@ class MavtrackImmRunner:
     def __init__(self, inputs: StepInputs) -> None:
         self.inputs = inputs
         self.params = imm_params(inputs)
-        self.dts = [0.0, *np.diff(inputs.times_s).tolist()]
+        self.dts = inputs.dts
 
     def run(self) -> tuple[Array, Array, Array]:
         inp = self.inputs
@@ -83,8 +89,7 @@ class FilterPyImmRunner:
         self.inputs = inputs
         self.params = imm_params(inputs)
         self._ekf_class = _Ekf
-        self.zs = [zk.reshape(3, 1).copy() for zk in inputs.z]
-        self.us = [d.reshape(3, 1).copy() for d in inputs.displacement_enu_m]
+        self.zs, self.us = inputs.columns()
 
     def new_estimator(self) -> Any:
         from filterpy.kalman import IMMEstimator
@@ -92,12 +97,8 @@ class FilterPyImmRunner:
         f, q = self.params.transitions(self.dt_s)
         filters = []
         for j in range(self.params.n_modes):
-            kf = self._ekf_class(dim_x=6, dim_z=3, dim_u=3)
-            kf.x = self.inputs.x0.reshape(6, 1).copy()
-            kf.P = self.inputs.p0.copy()
-            kf.R = self.inputs.r.copy()
+            kf = filterpy_ekf(self._ekf_class, self.inputs)
             kf.F, kf.Q = f[j].copy(), q[j].copy()
-            kf.B = np.vstack([np.zeros((3, 3)), -np.eye(3)])
             filters.append(kf)
         mu = self.params.stationary.copy()
         return IMMEstimator(filters, mu, self.params.switching(self.dt_s))

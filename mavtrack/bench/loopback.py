@@ -58,7 +58,6 @@ class Exchange:
 
     measurements_sent: int = 0
     estimates_received: int = 0
-    other_received: int = 0
     first_send_s: float = 0.0
     last_estimate_s: float = 0.0
     latencies_s: list[float] = field(default_factory=list)
@@ -94,12 +93,10 @@ def closed_loop(
         now = time.perf_counter()
         if ready:
             for t, data in link.drain():
-                if message_id(data) == ESTIMATE_ID:
+                if message_id(data) == ESTIMATE_ID:  # not the heartbeats, counters, ADS-B
                     ex.estimates_received += 1
                     ex.last_estimate_s = t
                     last_progress = t
-                else:
-                    ex.other_received += 1
         if now > deadline or now - last_progress > 2.0:
             break  # lost: what did not come back is counted as lost
     return ex
@@ -121,7 +118,7 @@ def open_loop(
     frame_interval_s = traffic.measurements / len(frames) / rate_mps
     codec = Codec(0, 0)
     sent_at: dict[tuple[int, int], float] = {}
-    meas_keys = _measurement_keys(traffic) if latency else []
+    meas_keys = traffic.keys
     start = time.perf_counter()
     ex.first_send_s = start
     i, n = 0, len(frames)
@@ -148,7 +145,6 @@ def open_loop(
         if ready:
             for t, data in link.drain():
                 if message_id(data) != ESTIMATE_ID:
-                    ex.other_received += 1
                     continue
                 ex.estimates_received += 1
                 ex.last_estimate_s = t
@@ -159,18 +155,6 @@ def open_loop(
                         if key in sent_at:
                             ex.latencies_s.append(t - sent_at.pop(key))
     return ex
-
-
-def _measurement_keys(traffic: Traffic) -> list[tuple[int, int]]:
-    codec = Codec(0, 0)
-    keys = []
-    for frame, meas in zip(traffic.frames, traffic.measurement, strict=True):
-        if meas:
-            (f,) = codec.decode(frame).frames
-            keys.append((int(f.message.target_id), int(f.message.time_usec)))
-        else:
-            keys.append((-1, -1))
-    return keys
 
 
 def percentile(values: Sequence[float], q: float) -> float:

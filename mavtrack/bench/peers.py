@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from datetime import datetime, timedelta
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -66,8 +66,35 @@ class StepInputs:
     def steps(self) -> range:
         return range(self.k0 + 1, self.z.shape[0])
 
+    @property
+    def dts(self) -> list[float]:
+        """The step ending at each measurement (s); 0 for the first."""
+        return [0.0, *np.diff(self.times_s).tolist()]
+
+    def columns(self) -> tuple[list[Array], list[Array]]:
+        """z and the displacement of every step as (3, 1) columns, FilterPy's shape."""
+        return (
+            [zk.reshape(3, 1).copy() for zk in self.z],
+            [d.reshape(3, 1).copy() for d in self.displacement_enu_m],
+        )
+
+
+# b (25) = B u with u the observer's displacement: minus it, in the position rows
+CONTROL_B: Final = np.vstack([np.zeros((3, 3)), -np.eye(3)])
+CONTROL_B.setflags(write=False)
+
 
 # -- FilterPy ----------------------------------------------------------------------------------
+
+
+def filterpy_ekf(ekf_class: Any, inputs: StepInputs) -> Any:
+    """A FilterPy EKF (of ``ekf_class``) at the inputs' start, with their R and our B."""
+    kf = ekf_class(dim_x=6, dim_z=3, dim_u=3)
+    kf.x = inputs.x0.reshape(6, 1).copy()
+    kf.P = inputs.p0.copy()
+    kf.R = inputs.r.copy()
+    kf.B = CONTROL_B.copy()
+    return kf
 
 
 def _filterpy_hx(x: Array) -> Array:
@@ -107,20 +134,14 @@ class FilterPyRunner:
 
         self.inputs = inputs
         self._ekf_class = ExtendedKalmanFilter
-        self.zs = [zk.reshape(3, 1).copy() for zk in inputs.z]
-        self.us = [d.reshape(3, 1).copy() for d in inputs.displacement_enu_m]
-        dts = [0.0, *np.diff(inputs.times_s).tolist()]
+        self.zs, self.us = inputs.columns()
+        dts = inputs.dts
         # F(dt) and Q(dt) built once per distinct step, as a FilterPy user with a fixed rate does
         models = {dt: (transition_matrix(dt), process_noise(dt, inputs.sigma_w_mps2)) for dt in dts}
         self.fq = [models[dt] for dt in dts]
 
     def new_filter(self) -> Any:
-        kf = self._ekf_class(dim_x=6, dim_z=3, dim_u=3)
-        kf.x = self.inputs.x0.reshape(6, 1).copy()
-        kf.P = self.inputs.p0.copy()
-        kf.R = self.inputs.r.copy()
-        kf.B = np.vstack([np.zeros((3, 3)), -np.eye(3)])  # b (25) = B u, u the displacement
-        return kf
+        return filterpy_ekf(self._ekf_class, self.inputs)
 
     def run(self) -> tuple[Array, Array]:
         """x (T, 6) and P (T, 6, 6) after each step (NaN before k0)."""
@@ -221,7 +242,7 @@ class StoneSoupRunner:
             noise_covar=np.diag([r[2, 2], r[1, 1], r[0, 0]]),
         )
         control = LinearControlModel(
-            control_matrix=np.vstack([np.zeros((3, 3)), -np.eye(3)]),
+            control_matrix=CONTROL_B.copy(),
             control_noise=np.zeros((3, 3)),
         )
         self.predictor = ExtendedKalmanPredictor(

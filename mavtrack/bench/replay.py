@@ -11,13 +11,13 @@ the recording's measurement count over the time to get through the whole file.
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 
 from mavtrack.config import ScenarioConfig, TrackerConfig
 from mavtrack.mavlink import Codec, TlogWriter, dialect
 from mavtrack.mavlink.codec import packet_length
+from mavtrack.mavlink.tlog import TIMESTAMP
 
 from .timing import Timing, measure
 
@@ -59,7 +59,7 @@ def bare_parse(path: Path) -> int:
     mav = dialect.MAVLink(None, srcSystem=0, srcComponent=0)
     mav.robust_parsing = True
     parsed, offset, end = 0, 0, len(data)
-    skip = struct.calcsize(">Q")
+    skip = TIMESTAMP.size
     while offset < end:
         start = offset + skip
         length = packet_length(data[start : start + 3])

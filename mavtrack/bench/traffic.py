@@ -17,6 +17,7 @@ import numpy as np
 
 from mavtrack import geodesy
 from mavtrack.mavlink import Codec, dialect, target_measurement
+from sim.sensor import measure_truth
 
 ORIGIN = (-35.363261, 149.165230, 1000.0)  # ArduPilot SITL's home, as config/ uses
 OBSERVER_VEL_ENU_MPS = np.array([20.0, 0.0, 0.0])
@@ -28,12 +29,12 @@ ESTIMATE_ID = dialect.MAVLINK_MSG_ID_MAVTRACK_TRACK_ESTIMATE
 
 @dataclass(frozen=True)
 class Traffic:
-    """Encoded frames in send order; ``measurement[i]`` says whether frame i is a measurement."""
+    """Encoded frames in send order; ``measurement[i]`` says whether frame i is a measurement,
+    ``keys[i]`` its (target id, time_usec), which its estimate carries ((-1, -1) for a fix)."""
 
     frames: list[bytes]
     measurement: list[bool]
-    times_s: list[float]  # each frame's time on the UAV's clock
-    targets: int
+    keys: list[tuple[int, int]]
 
     @property
     def measurements(self) -> int:
@@ -76,15 +77,13 @@ def make_traffic(
     lat, lon, alt = geodesy.enu_to_geodetic(obs, *ORIGIN)
     tgt_ecef = geodesy.enu_to_ecef(target_enu_m(t, targets), *ORIGIN)
     rel = geodesy.ecef_to_enu(tgt_ecef, lat[:, None], lon[:, None], alt[:, None])  # (T, M, 3)
-    rng = np.linalg.norm(rel, axis=-1)
-    brg = np.arctan2(rel[..., 0], rel[..., 1])
-    elev = np.arctan2(rel[..., 2], np.hypot(rel[..., 0], rel[..., 1]))
+    rng, brg, elev = np.moveaxis(measure_truth(rel), -1, 0)
     # ownship velocity in its own NED: the scenario's east, turned into the observer's frame
     rot = geodesy.enu_rotation(lat, lon) @ geodesy.enu_rotation(*ORIGIN[:2]).T
     v_local = rot @ OBSERVER_VEL_ENU_MPS
     frames: list[bytes] = []
     is_meas: list[bool] = []
-    times: list[float] = []
+    keys: list[tuple[int, int]] = []
     lat_e7 = np.round(lat * 1e7).astype(np.int64).tolist()
     lon_e7 = np.round(lon * 1e7).astype(np.int64).tolist()
     alt_mm = np.round(alt * 1e3).astype(np.int64).tolist()
@@ -105,7 +104,7 @@ def make_traffic(
         )
         frames.append(codec.encode(fix))
         is_meas.append(False)
-        times.append(ti)
+        keys.append((-1, -1))
         usec = round(ti * 1e6)
         for k in range(targets):
             m = target_measurement(
@@ -120,8 +119,8 @@ def make_traffic(
             )
             frames.append(codec.encode(m))
             is_meas.append(True)
-            times.append(ti)
-    return Traffic(frames, is_meas, times, targets)
+            keys.append((target_base + k, usec))
+    return Traffic(frames, is_meas, keys)
 
 
 def message_id(frame: bytes) -> int:

@@ -199,19 +199,19 @@ async def run_station(
         truth = read_truth_csv(truth_path)
         result = score(station.estimates, truth)
     except (OSError, ValueError) as exc:
-        message = f"{type(exc).__name__}: {exc}" if isinstance(exc, OSError) else str(exc)
+        (message,) = _leaf_messages(exc)
         outcome["score_error"] = message
         if json_path is not None:
             _write_json(Path(json_path), {"station": counters, "score_error": message})
         return outcome
     report = to_json(result)
     scored_target = min(e.target_id for e in station.estimates)
+    n_scored = int(result.filtered.accepted.sum())
     scored = {
         "target_id": scored_target,
         "truth_steps": int(truth.times_s.shape[0]),
-        "estimates_scored": int(result.filtered.accepted.sum()),
-        "estimates_off_truth_times": station.targets[scored_target].estimates
-        - int(result.filtered.accepted.sum()),
+        "estimates_scored": n_scored,
+        "estimates_off_truth_times": station.targets[scored_target].estimates - n_scored,
     }
     outcome["report"] = report
     outcome["scored"] = scored

@@ -23,6 +23,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from mavtrack.demo import LISTENING
 from mavtrack.evaluation.report import to_json
 from mavtrack.mavlink import TRACK_ESTIMATE, TlogReader
 from sim.station import StationEstimate, score
@@ -31,7 +32,6 @@ from sim.truth_csv import TruthRecord, read_truth_csv
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO2 = ROOT / "config" / "scenario2.toml"
 TRACKER_TOML = ROOT / "config" / "tracker.toml"
-LISTENING = re.compile(r"listening on udpin:(?P<host>[^\s]+):(?P<port>\d+)")
 TRACKER_IDS = (1, 191)  # the tracker's MAVLink system and component ids
 
 # Scenario 2 shortened: 200 s, the turn at 150 s (the straight leg is what converges).
@@ -68,14 +68,12 @@ class Proc:
 
     def __init__(self, name: str, args: list[str], outdir: Path) -> None:
         self.name = name
-        self.args = args
         self.stdout_path = outdir / f"{name}.stdout.log"
         self.stderr_path = outdir / f"{name}.stderr.log"
         self._out: IO[bytes] = self.stdout_path.open("wb")
         self._err: IO[bytes] = self.stderr_path.open("wb")
         path = [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]
         env = os.environ | {"PYTHONPATH": os.pathsep.join(path)}
-        self.started_monotonic = time.monotonic()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "mavtrack", *args],
             stdout=self._out,
@@ -83,7 +81,6 @@ class Proc:
             cwd=ROOT,
             env=env,
         )
-        self.returncode: int | None = None
 
     @property
     def pid(self) -> int:
@@ -128,7 +125,6 @@ class Proc:
             message = f"{self.name} did not exit in {timeout_s} s:\n{self.stderr()}"
             raise AssertionError(message) from None
         self._close()
-        self.returncode = rc
         return rc
 
     def stop(self, sig: int = signal.SIGINT, timeout_s: float = 30.0) -> int:
