@@ -12,11 +12,12 @@ import math
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, Final, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .filter import FilterParams, ImmParams
+from .service.binding import FixedAddress, parse_source
 
 
 class ConfigError(ValueError):
@@ -24,18 +25,31 @@ class ConfigError(ValueError):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # inf and nan are valid TOML floats; no setting here means either
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+
+# Upper bounds, each on one principle: beyond it a value means nothing physical, and squared
+# (a variance) and carried through the filter it would leave float64 or the float32 wire.
+MAX_ACCELERATION_MPS2: Final = 1000.0  # 100 g: no airframe; plant noise and maneuver sigmas
+MAX_SPEED_MPS: Final = 10_000.0  # faster than orbital speed (7.8 km/s)
+MAX_DISTANCE_M: Final = 10_000_000.0  # a quarter of the Earth's circumference
+MAX_DURATION_S: Final = 86_400.0 * 365  # a year of any interval or time span
 
 
 class RunConfig(_Model):
-    duration_s: float = Field(gt=0, description="length of the run")
-    measurement_interval_s: float = Field(gt=0, description="time between sensor measurements")
+    duration_s: float = Field(gt=0, le=MAX_DURATION_S, description="length of the run")
+    measurement_interval_s: float = Field(
+        ge=1e-3, le=MAX_DURATION_S, description="time between sensor measurements"
+    )
 
 
 class ManeuverConfig(_Model):
     start_s: float = Field(ge=0, description="time the turn begins, from the start of the run")
     course_deg: float = Field(ge=-360, le=360, description="course after the turn")
-    turn_rate_dps: float = Field(gt=0, description="turn rate; the turn goes the shorter way")
+    turn_rate_dps: float = Field(
+        gt=0, le=360, description="turn rate; the turn goes the shorter way"
+    )
 
 
 class PitchChangeConfig(_Model):
@@ -43,11 +57,11 @@ class PitchChangeConfig(_Model):
 
     start_s: float = Field(ge=0, description="time the change begins, from the start of the run")
     pitch_deg: float = Field(ge=0, le=180, description="pitch after it, from the vertical")
-    pitch_rate_dps: float = Field(gt=0)
+    pitch_rate_dps: float = Field(gt=0, le=360)
 
 
 class ObserverConfig(_Model):
-    speed_mps: float = Field(ge=0)
+    speed_mps: float = Field(ge=0, le=MAX_SPEED_MPS)
     course_deg: float = Field(ge=-360, le=360, description="clockwise from north")
     pitch_deg: float = Field(
         default=90.0, ge=0, le=180, description="from the vertical: 90 = level"
@@ -56,17 +70,19 @@ class ObserverConfig(_Model):
 
 
 class TargetConfig(_Model):
-    initial_range_m: float = Field(gt=0)
+    initial_range_m: float = Field(gt=0, le=MAX_DISTANCE_M)
     initial_bearing_deg: float = Field(ge=-360, le=360, description="clockwise from north")
     initial_elevation_deg: float = Field(
         ge=-90, le=90, description="above the observer's horizontal"
     )
-    speed_mps: float = Field(ge=0)
+    speed_mps: float = Field(ge=0, le=MAX_SPEED_MPS)
     course_deg: float = Field(ge=-360, le=360)
     pitch_deg: float = Field(
         default=90.0, ge=0, le=180, description="from the vertical: 90 = level"
     )
-    velocity_noise_mps2: float = Field(default=0.0, ge=0, description="truth plant noise, 1 sigma")
+    velocity_noise_mps2: float = Field(
+        default=0.0, ge=0, le=MAX_ACCELERATION_MPS2, description="truth plant noise, 1 sigma"
+    )
     maneuver: ManeuverConfig | None = None
     maneuvers: tuple[ManeuverConfig, ...] = Field(
         default=(), description="further turns after `maneuver`, in time order"
@@ -81,23 +97,31 @@ class TargetConfig(_Model):
 
 
 class SensorConfig(_Model):
-    range_sigma_m: float = Field(gt=0)
-    bearing_sigma_deg: float = Field(gt=0)
-    elevation_sigma_deg: float = Field(gt=0)
+    range_sigma_m: float = Field(gt=0, le=MAX_DISTANCE_M)
+    bearing_sigma_deg: float = Field(gt=0, le=180)
+    elevation_sigma_deg: float = Field(gt=0, le=90)
 
 
 class ImmConfig(_Model):
     """The IMM's own values; see :class:`mavtrack.filter.ImmParams` for the reasons."""
 
-    turn_rate_dps: float = Field(default=3.0, gt=0, description="the turning modes' rate")
-    turn_sigma_w_mps2: float = Field(default=1.0, ge=0, description="turning modes' plant noise")
-    sojourn_cv_s: float = Field(default=120.0, gt=0, description="mean time flying straight")
-    sojourn_turn_s: float = Field(default=30.0, gt=0, description="mean time in a turn")
+    turn_rate_dps: float = Field(default=3.0, gt=0, le=360, description="the turning modes' rate")
+    turn_sigma_w_mps2: float = Field(
+        default=1.0, ge=0, le=MAX_ACCELERATION_MPS2, description="turning modes' plant noise"
+    )
+    # a sojourn shorter than 0.1 s switches faster than any sensor measures (and 1/sojourn
+    # in the generator's exponential would overflow near 0)
+    sojourn_cv_s: float = Field(
+        default=120.0, ge=0.1, le=MAX_DURATION_S, description="mean time flying straight"
+    )
+    sojourn_turn_s: float = Field(
+        default=30.0, ge=0.1, le=MAX_DURATION_S, description="mean time in a turn"
+    )
     modes: tuple[Literal["cv", "right", "left", "maneuver"], ...] = Field(
         default=("cv", "right", "left"), description="'cv' first, then the maneuvering modes"
     )
     maneuver_sigma_w_mps2: float = Field(
-        default=10.0, ge=0, description="the 'maneuver' mode's plant noise"
+        default=10.0, ge=0, le=MAX_ACCELERATION_MPS2, description="the 'maneuver' mode's noise"
     )
 
     @field_validator("modes")
@@ -119,13 +143,13 @@ class FilterConfig(_Model):
     """
 
     method: Literal["paper", "imm"] = "paper"
-    sigma_w_mps2: float = Field(default=0.1, ge=0)
+    sigma_w_mps2: float = Field(default=0.1, ge=0, le=MAX_ACCELERATION_MPS2)
     window: int = Field(default=5, ge=1, le=100)
     confidence: float = Field(default=0.99, gt=0, lt=1)
-    fudge_factor: float = Field(default=10.0, ge=1)
+    fudge_factor: float = Field(default=10.0, ge=1, le=1e4, description="Q x this: 100x sigma")
     gate_confidence: float = Field(default=0.9999, gt=0, lt=1)
     initiation: Literal["two_point", "single_point"] = "two_point"
-    init_speed_sigma_mps: float = Field(default=300.0, gt=0)
+    init_speed_sigma_mps: float = Field(default=300.0, gt=0, le=MAX_SPEED_MPS)
     imm: ImmConfig = ImmConfig()
 
     def params(self) -> FilterParams:
@@ -301,10 +325,37 @@ def load(path: str | Path, model: type[M], overrides: Sequence[str] = ()) -> M:
 
 
 class OwnshipConfig(_Model):
-    max_fixes: int = Field(default=256, ge=2, description="ownship fixes kept for interpolation")
-    max_gap_s: float = Field(default=2.0, gt=0, description="longest gap to interpolate across")
+    """The observer's GLOBAL_POSITION_INT: whose, how much is kept, and what is plausible.
+
+    Defaults, each on a stated principle (none tuned on a result):
+    ``position_tolerance_m`` is ArduPilot EKF3's GPS glitch radius (EK3_GLITCH_RAD, 25 m);
+    ``max_acceleration_mps2`` 5 g, more than a multirotor or a UAV airframe pulls;
+    ``confirm_s`` ArduPilot EKF3's time before it falls back to a GPS it has been rejecting
+    (10 s, gpsRetryTimeUseTAS_ms); ``max_step_ahead_s`` is ``track.lost_after_s``: a longer
+    step forward would lose every track, so it must be confirmed before it is acted on.
+    """
+
+    component_id: int = Field(
+        default=1, ge=0, le=255, description="whose fixes are the ownship: 1 = the autopilot"
+    )
+    max_fixes: int = Field(
+        default=256, ge=2, le=100_000, description="ownship fixes kept for interpolation"
+    )
+    max_gap_s: float = Field(
+        default=2.0, gt=0, le=3600, description="longest gap to interpolate across"
+    )
     max_extrapolation_s: float = Field(
-        default=0.5, ge=0, description="how far past the last fix a measurement may be"
+        default=0.5, ge=0, le=60, description="how far past the last fix a measurement may be"
+    )
+    position_tolerance_m: float = Field(
+        default=25.0, gt=0, le=MAX_DISTANCE_M, description="off the motion its neighbours imply"
+    )
+    max_acceleration_mps2: float = Field(default=49.0, gt=0, le=MAX_ACCELERATION_MPS2)
+    max_step_ahead_s: float = Field(
+        default=10.0, gt=0, le=MAX_DURATION_S, description="a clock this far ahead: unconfirmed"
+    )
+    confirm_s: float = Field(
+        default=10.0, gt=0, le=3600, description="a new timeline must hold this long"
     )
 
 
@@ -312,18 +363,37 @@ class ValidationConfig(_Model):
     """What the tracker refuses, beyond the plainly invalid (NaN, range <= 0, ...)."""
 
     max_future_s: float = Field(
-        default=5.0, gt=0, description="a measurement this far past the newest ownship fix"
+        default=5.0, gt=0, le=3600, description="a measurement this far past the newest fix"
     )
     restart_jump_s: float = Field(
-        default=5.0, gt=0, description="an ownship clock this far back is a sender restart"
+        default=5.0,
+        gt=0,
+        le=3600,
+        description="an ownship clock this far back: a restart, once its new timeline holds",
     )
+    # What the sensor and the wire can carry: a range beyond the line of sight of two points
+    # 80 km up (2 x 1,010 km) is a "no return" value (FLT_MAX, 1e22), not a target.
+    max_range_m: float = Field(default=2_000_000.0, gt=0, le=MAX_DISTANCE_M)
+    # Finer than any sensor (1 mm, 0.2 arcsec): a smaller sigma is a unit error, not a sensor.
+    min_range_sigma_m: float = Field(default=1e-3, gt=0)
+    min_angle_sigma_rad: float = Field(default=1e-6, gt=0)
 
 
 class TrackLifeConfig(_Model):
-    """When a track stops being trusted (on the sender's clock, not the wall clock)."""
+    """When a track stops being trusted (on the sender's clock, not the wall clock), and how
+    many there may be. ``max_tracks_per_vehicle`` x ``service.max_vehicles`` (4,096) is about
+    what the service sustains at 1 Hz each (3,262 measurements/s measured by ``mavtrack
+    bench``): more tracks than that could not all be served live anyway."""
 
-    coast_after_s: float = Field(default=3.0, gt=0, description="no fused measurement: coasting")
-    lost_after_s: float = Field(default=10.0, gt=0, description="and then: lost, deleted")
+    coast_after_s: float = Field(
+        default=3.0, gt=0, le=86_400, description="no fused measurement: coasting"
+    )
+    lost_after_s: float = Field(
+        default=10.0, gt=0, le=86_400, description="and then: lost, deleted"
+    )
+    max_tracks_per_vehicle: int = Field(
+        default=256, ge=1, le=1_000_000, description="beyond, the stalest track is evicted"
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> TrackLifeConfig:
@@ -333,20 +403,28 @@ class TrackLifeConfig(_Model):
 
 
 class SourcesConfig(_Model):
-    """Who may feed the tracker: "SYSTEM/COMPONENT" strings; empty means anyone."""
+    """Who may feed the tracker: "SYSTEM/COMPONENT" strings, each optionally bound to an
+    address ("1/1@127.0.0.1" or "1/1@127.0.0.1:14555"); empty means anyone. A source without
+    a configured address is bound to the one it is first heard from; it may move after
+    ``rebind_after_s`` of silence there (a restarted router or sender)."""
 
     allowed: tuple[str, ...] = ()
+    rebind_after_s: float = Field(default=10.0, gt=0, le=86_400)
 
     @model_validator(mode="after")
     def _well_formed(self) -> SourcesConfig:
         for s in self.allowed:
-            parts = s.split("/")
-            if len(parts) != 2 or not all(p.isdigit() and 0 <= int(p) <= 255 for p in parts):
-                raise ValueError(f"sources.allowed: {s!r} is not SYSTEM/COMPONENT (0-255 each)")
+            try:
+                parse_source(s)
+            except ValueError as exc:
+                raise ValueError(f"sources.allowed: {exc}") from None
         return self
 
     def ids(self) -> frozenset[tuple[int, int]]:
-        return frozenset((int(a), int(b)) for a, b in (s.split("/") for s in self.allowed))
+        return frozenset(parse_source(s)[0] for s in self.allowed)
+
+    def addresses(self) -> dict[tuple[int, int], FixedAddress]:
+        return {k: a for k, a in (parse_source(s) for s in self.allowed) if a is not None}
 
 
 class FrameConfig(_Model):
@@ -356,15 +434,31 @@ class FrameConfig(_Model):
 
 
 class ServiceConfig(_Model):
+    """The service's own ids and rates, and the bounds on what input can make it hold.
+
+    Intervals are bounded below where a shorter one only burns a core (a heartbeat is 1 Hz in
+    MAVLink; 10 Hz is the most any peer makes use of).
+    """
+
     system_id: int = Field(default=1, ge=1, le=255, description="the UAV's system")
     component_id: int = Field(default=191, ge=1, le=255, description="191: onboard computer")
-    heartbeat_interval_s: float = Field(default=1.0, gt=0)
-    counters_interval_s: float = Field(default=10.0, gt=0)
-    queue_size: int = Field(default=4096, ge=1, description="datagrams waiting; oldest dropped")
-    log_interval_s: float = Field(default=5.0, gt=0, description="one log line per reason")
+    heartbeat_interval_s: float = Field(default=1.0, ge=0.1, le=3600)
+    counters_interval_s: float = Field(default=10.0, ge=0.1, le=86_400)
+    queue_size: int = Field(
+        default=4096, ge=1, le=1_000_000, description="datagrams waiting; oldest dropped"
+    )
+    log_interval_s: float = Field(
+        default=5.0, ge=0.1, le=86_400, description="one log line per reason"
+    )
     adsb_icao_base: int = Field(
         default=0xA7C000, ge=0, le=0xFFFFFF - 0xFFFF, description="ADSB_VEHICLE address + target id"
     )
+    max_vehicles: int = Field(
+        default=16, ge=1, le=256, description="beyond, the least recently heard is evicted"
+    )
+    # Each source counted on its own in the counters (the rest summed as "other"): 32 x the
+    # reasons is a line of a few kB, while one vehicle has a handful of components.
+    max_sources: int = Field(default=32, ge=1, le=65_536)
 
 
 class TrackerConfig(_Model):

@@ -2,9 +2,9 @@
 
 Fixes arrive in the tracker's ENU frame (the caller converts from geodetic), in any order: UDP
 may reorder datagrams, so a late fix is put in its place in time (a duplicate time is refused,
-and so is, once the window holds ``max_fixes``, a fix older than all of them). The service
-treats a fix more than ``restart_jump_s`` older than the newest as the sender's restart, before
-it gets here. Between two fixes
+and so is, once the window holds ``max_fixes``, a fix older than all of them). Which fixes are
+believed at all (stale copies, glitched clocks, GPS jumps, restarts) is decided before they get
+here, by :mod:`mavtrack.ownship_timeline`. Between two fixes
 the position is the cubic Hermite interpolant of positions and velocities, which is exact for a
 constant-velocity observer and follows a turning one far better than a straight chord. Beyond
 the last fix it extrapolates with the last velocity, but only up to a configured limit; a time
@@ -117,6 +117,13 @@ class OwnshipHistory:
         self._fixes.insert(i, fix)
         times.insert(i, fix.time_s)
         return None
+
+    def neighbours(self, time_s: float) -> tuple[OwnshipFix | None, OwnshipFix | None]:
+        """The newest fix at or before ``time_s`` and the oldest after it (None where none)."""
+        i = bisect.bisect_right(self._times, time_s)
+        before = self._fixes[i - 1] if i > 0 else None
+        after = self._fixes[i] if i < len(self._fixes) else None
+        return before, after
 
     def clear(self) -> None:
         self._fixes.clear()

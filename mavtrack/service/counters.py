@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Final
 
 
 @dataclass
@@ -41,3 +41,73 @@ class Event:
         who = f"target {self.target_id}" if self.target_id is not None else "source"
         src = f"{self.source[0]}/{self.source[1]}"
         return f"{self.kind}: {who} from {src} at t={self.time_s:.3f}s {self.detail}".rstrip()
+
+
+OTHER: Final = "other"
+
+
+class SourceTable:
+    """Per-source counters in bounded room: the first ``max_sources`` heard on their own, the
+    rest summed as "other" (so 65,536 forged ids cost one entry, not 65,536).
+
+    A source in "other" that gets a frame fused takes a place of its own: the own entry with
+    the fewest fused frames (then the fewest received) is folded into "other" to make room.
+    Every frame stays counted exactly once: ``received = fused + rejected + ignored`` holds for
+    every entry and for "other".
+    """
+
+    def __init__(self, max_sources: int, keep: frozenset[tuple[int, int]] = frozenset()) -> None:
+        if max_sources < 1:
+            raise ValueError(f"max_sources must be >= 1, got {max_sources}")
+        self.max_sources = max_sources
+        self.keep = keep  # always their own entry (the allowlist)
+        self._own: dict[tuple[int, int], SourceCounters] = {}
+        self.other = SourceCounters()
+
+    def __getitem__(self, key: tuple[int, int]) -> SourceCounters:
+        """A source's own entry (KeyError if it has none: never heard, or in "other")."""
+        return self._own[key]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._own
+
+    def __len__(self) -> int:
+        return len(self._own)
+
+    def get(self, key: tuple[int, int]) -> SourceCounters:
+        own = self._own.get(key)
+        if own is not None:
+            return own
+        if len(self._own) < self.max_sources or key in self.keep:
+            own = self._own[key] = SourceCounters()
+            return own
+        return self.other
+
+    def fused_in_other(self, key: tuple[int, int]) -> None:
+        """The frame just counted in "other" (received and fused) was ``key``'s: give it room."""
+        victims = [k for k in self._own if k not in self.keep]
+        if not victims:
+            return
+        victim = min(victims, key=lambda k: (self._own[k].fused, self._own[k].received))
+        if self._own[victim].fused > 0:
+            return  # every entry is a source that feeds the tracker: "other" it stays
+        _fold(self.other, self._own.pop(victim))
+        self.other.received -= 1
+        self.other.fused -= 1
+        self._own[key] = SourceCounters(received=1, fused=1)
+
+    def values(self) -> list[SourceCounters]:
+        return [*self._own.values(), self.other]
+
+    def as_dict(self) -> dict[str, Any]:
+        out = {f"{s}/{c}": v.as_dict() for (s, c), v in sorted(self._own.items())}
+        if self.other.received:
+            out[OTHER] = self.other.as_dict()
+        return out
+
+
+def _fold(into: SourceCounters, counters: SourceCounters) -> None:
+    into.received += counters.received
+    into.fused += counters.fused
+    into.rejected.update(counters.rejected)
+    into.ignored.update(counters.ignored)

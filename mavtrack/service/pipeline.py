@@ -13,30 +13,44 @@ sender's: coasting and loss are judged on the UAV's clock (its ownship fixes), n
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections import Counter, OrderedDict
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from mavtrack.config import TrackerConfig
+from mavtrack.config import TrackerConfig, ValidationConfig
 from mavtrack.filter.models import measurement_noise
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import TARGET_MEASUREMENT, Frame, Message
 from mavtrack.ownship import OwnshipFix, OwnshipHistory, OwnshipRefusal
-from mavtrack.tracker import Track, TrackOutput, TrackStatus
+from mavtrack.ownship_timeline import (
+    Accepted,
+    NewTimeline,
+    OwnshipTimeline,
+    Refused,
+    TimelineLimits,
+)
+from mavtrack.tracker import Track, TrackOutput
 
-from .counters import Event, SourceCounters
+from .binding import Address, SourceBinding
+from .counters import Event, SourceTable
 from .estimates import Estimate, adsb_message, estimate_message, locate
+from .track_table import TrackTable
 
 OWNSHIP = "GLOBAL_POSITION_INT"
 
 
 @dataclass
 class Vehicle:
-    """One UAV (system id): its ownship history and the targets it reports."""
+    """One UAV (system id): its ownship timeline and the targets it reports."""
 
-    ownship: OwnshipHistory
-    tracks: dict[int, Track] = field(default_factory=dict)
+    timeline: OwnshipTimeline
+    tracks: TrackTable
+
+    @property
+    def ownship(self) -> OwnshipHistory:
+        return self.timeline.history
 
 
 class TrackerPipeline:
@@ -51,19 +65,34 @@ class TrackerPipeline:
             else None
         )
         self.allowed = cfg.sources.ids()
-        self.vehicles: dict[int, Vehicle] = {}
-        self.sources: dict[tuple[int, int], SourceCounters] = {}
+        self.binding = SourceBinding(cfg.sources.addresses(), cfg.sources.rebind_after_s)
+        own, val = cfg.ownship, cfg.validation
+        self.limits = TimelineLimits(
+            restart_jump_s=val.restart_jump_s,
+            max_step_ahead_s=own.max_step_ahead_s,
+            position_tolerance_m=own.position_tolerance_m,
+            max_acceleration_mps2=own.max_acceleration_mps2,
+            confirm_s=own.confirm_s,
+        )
+        # in the order last heard (the least recently heard first), bounded
+        self.vehicles: OrderedDict[int, Vehicle] = OrderedDict()
+        self.sources = SourceTable(cfg.service.max_sources, keep=self.allowed)
+        # what happened to tracks and vehicles beyond the per-frame accounting
+        self.lifecycle: Counter[str] = Counter()
         self.estimates_sent = 0
         self.events: list[Event] = []  # drained by the caller, for its log
         self.last_rejection: str | None = None  # the reason for the last frame, if rejected
+        self.last_source_ok = False  # the last frame came from an allowed, bound source
         self.last_estimates: list[Estimate] = []
 
     # -- accounting ------------------------------------------------------------------------
 
     def counters(self) -> dict[str, Any]:
         return {
-            "sources": {f"{s}/{c}": v.as_dict() for (s, c), v in sorted(self.sources.items())},
+            "sources": self.sources.as_dict(),
             "tracks": self.track_count,
+            "vehicles": len(self.vehicles),
+            "lifecycle": dict(sorted(self.lifecycle.items())),
             "estimates_sent": self.estimates_sent,
         }
 
@@ -86,45 +115,94 @@ class TrackerPipeline:
 
     # -- the one entry point -----------------------------------------------------------------
 
-    def handle(self, frame: Frame) -> list[Message]:
-        """Process one decoded frame; return the messages to send (estimates)."""
+    def handle(
+        self, frame: Frame, address: Address | None = None, now_s: float = 0.0
+    ) -> list[Message]:
+        """Process one decoded frame; return the messages to send (estimates).
+
+        ``address`` is where the frame came from (None for a recording) and ``now_s`` the
+        receiver's monotonic clock; both only serve to bind each source to its address.
+        """
         key = (frame.system_id, frame.component_id)
-        src = self.sources.setdefault(key, SourceCounters())
+        src = self.sources.get(key)
         src.received += 1
         self.last_rejection = None
+        self.last_source_ok = False
         self.last_estimates = []
         if self.allowed and key not in self.allowed:
             src.ignored["source_not_allowed"] += 1
             return []
+        if not self.binding.check(key, address, now_s):
+            src.rejected["source_address_mismatch"] += 1
+            self.last_rejection = "source_address_mismatch"
+            return []
+        self.last_source_ok = True
         name = frame.name
-        if name == OWNSHIP:
-            reason, estimates = self._ownship(key, frame.message)
-        elif name == TARGET_MEASUREMENT:
-            reason, estimates = self._measurement(key, frame.message)
-        else:
+        if name == OWNSHIP and key[1] != self.cfg.ownship.component_id:
+            src.ignored["ownship_other_component"] += 1  # a gimbal's, a companion's: not ours
+            return []
+        if name not in (OWNSHIP, TARGET_MEASUREMENT):
             src.ignored[name] += 1
             return []
+        try:
+            if name == OWNSHIP:
+                reason, estimates = self._ownship(key, frame.message)
+            else:
+                reason, estimates = self._measurement(key, frame.message)
+        except Exception as exc:  # a bug must not take the service down: counted, reported
+            reason, estimates = "internal_error", []
+            detail = f"{type(exc).__name__}: {exc}"
+            self.events.append(Event("internal_error", key, None, math.nan, detail))
         if reason is None:
             src.fused += 1
+            if src is self.sources.other:
+                self.sources.fused_in_other(key)
         else:
             src.rejected[reason] += 1
             self.last_rejection = reason
         self.last_estimates = estimates
-        self.estimates_sent += len(estimates)
         out: list[Message] = []
         for e in estimates:
-            out += [estimate_message(e), adsb_message(e, self.cfg)]
+            try:
+                out += [estimate_message(e), adsb_message(e, self.cfg)]
+            except (ValueError, OverflowError, TypeError) as exc:
+                self.lifecycle["estimate_build_errors"] += 1
+                detail = f"{type(exc).__name__}: {exc}"
+                self.events.append(Event("estimate_not_built", key, e.target_id, 0.0, detail))
+                continue
+            self.estimates_sent += 1
         return out
 
-    # -- ownship ---------------------------------------------------------------------------
+    # -- vehicles ----------------------------------------------------------------------------
 
-    def _vehicle(self, system_id: int) -> Vehicle:
+    def _vehicle(self, system_id: int, create: bool) -> Vehicle | None:
         v = self.vehicles.get(system_id)
-        if v is None:
-            own = self.cfg.ownship
-            history = OwnshipHistory(own.max_fixes, own.max_gap_s, own.max_extrapolation_s)
-            v = self.vehicles[system_id] = Vehicle(history)
+        if v is not None:
+            self.vehicles.move_to_end(system_id)
+            return v
+        if not create:
+            return None
+        if len(self.vehicles) >= self.cfg.service.max_vehicles:
+            self._evict_vehicle()
+        own = self.cfg.ownship
+        history = OwnshipHistory(own.max_fixes, own.max_gap_s, own.max_extrapolation_s)
+        v = Vehicle(
+            OwnshipTimeline(history, self.limits), TrackTable(self.cfg.track.max_tracks_per_vehicle)
+        )
+        self.vehicles[system_id] = v
         return v
+
+    def _evict_vehicle(self) -> None:
+        """Room for a new vehicle: one with no tracks if any, the least recently heard first."""
+        victim = next((s for s, v in self.vehicles.items() if not len(v.tracks)), None)
+        if victim is None:
+            victim = next(iter(self.vehicles))
+        v = self.vehicles.pop(victim)
+        self.lifecycle["vehicles_evicted"] += 1
+        self.lifecycle["tracks_evicted"] += len(v.tracks)
+        self.events.append(Event("vehicle_evicted", (victim, 0), None, math.nan))
+
+    # -- ownship ---------------------------------------------------------------------------
 
     def _ownship(self, key: tuple[int, int], m: Message) -> tuple[str | None, list[Estimate]]:
         lat, lon, alt = m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3  # degE7, degE7, mm
@@ -132,62 +210,63 @@ class TrackerPipeline:
             return "ownship_position_invalid", []
         if self.frame is None:
             self.frame = LocalFrame(lat, lon, alt)  # the first fix ties the frame
-        time_s = m.time_boot_ms * 1e-3
-        v = self._vehicle(key[0])
-        last = v.ownship.last_time_s
-        if last is not None and time_s < last - self.cfg.validation.restart_jump_s:
-            # the sender's clock jumped back: it restarted. Start its world again.
-            self.events.append(
-                Event("sender_restart", key, None, time_s, f"clock back from {last:.3f}s")
-            )
-            for target_id in v.tracks:
-                self.events.append(Event("track_dropped", key, target_id, time_s, "restart"))
-            v.ownship.clear()
-            v.tracks.clear()
+        v = self._vehicle(key[0], create=True)
+        assert v is not None
         ned_mps = np.array([m.vx, m.vy, m.vz], dtype=np.float64) * 0.01  # cm/s
-        fix = OwnshipFix(
-            time_s,
+        decision = v.timeline.add(
+            int(m.time_boot_ms),
             self.frame.to_enu(lat, lon, alt),
             self.frame.velocity_from_local_ned(lat, lon, ned_mps),
         )
-        rejection = v.ownship.add(fix)  # a late fix goes in its place (UDP reorders)
-        if rejection is not None:
-            return str(rejection), []
-        return None, self._age_tracks(key, v, fix)
+        if isinstance(decision, Refused):
+            return decision.reason, []
+        if isinstance(decision, NewTimeline):
+            fix = decision.fix
+            kind = "sender_restart" if decision.restart else "ownship_new_timeline"
+            detail = f"clock from {decision.old_last_time_s:.3f}s to {fix.time_s:.3f}s"
+            self.events.append(Event(kind, key, None, fix.time_s, detail))
+            if decision.restart:  # another life of the sender: its targets start again
+                for target_id in v.tracks.clear():
+                    self.events.append(
+                        Event("track_dropped", key, target_id, fix.time_s, "restart")
+                    )
+            return None, self._age_tracks(key, v, fix)
+        assert isinstance(decision, Accepted)
+        return None, self._age_tracks(key, v, decision.fix)
 
     def _age_tracks(self, key: tuple[int, int], v: Vehicle, fix: OwnshipFix) -> list[Estimate]:
         """Tracks not measured for a while: COASTING once, then LOST (and deleted)."""
         assert self.frame is not None
         life = self.cfg.track
         out: list[Estimate] = []
-        for target_id, track in list(v.tracks.items()):
-            last = track.last_time_s
-            if last is None or track.state is None:
+        for aged in v.tracks.age(fix.time_s, life.coast_after_s, life.lost_after_s):
+            if aged.track.state is None:  # never got past its first measurement
+                self.lifecycle["tracks_expired_initiating"] += 1
+                self.events.append(Event("track_expired", key, aged.target_id, fix.time_s))
                 continue
-            age = fix.time_s - last
-            if age > life.lost_after_s:
-                status = TrackStatus.LOST
-                del v.tracks[target_id]
-            elif age > life.coast_after_s and track.status is TrackStatus.TRACKING:
-                status = TrackStatus.COASTING
-            else:
-                continue
-            self.events.append(Event(f"track_{status.name.lower()}", key, target_id, fix.time_s))
-            predicted = track.predicted(fix.time_s, fix.position_enu_m, status)
+            status = aged.status
+            self.events.append(
+                Event(f"track_{status.name.lower()}", key, aged.target_id, fix.time_s)
+            )
+            predicted = aged.track.predicted(fix.time_s, fix.position_enu_m, status)
             time_usec = round(fix.time_s * 1e6)
-            out.append(locate(self.frame, target_id, time_usec, predicted, fix.position_enu_m, age))
+            out.append(
+                locate(
+                    self.frame, aged.target_id, time_usec, predicted, fix.position_enu_m, aged.age_s
+                )
+            )
         return out
 
     # -- measurements ----------------------------------------------------------------------
 
     def _measurement(self, key: tuple[int, int], m: Message) -> tuple[str | None, list[Estimate]]:
-        reason = invalid_measurement(m)
+        reason = invalid_measurement(m, self.cfg.validation)
         if reason is not None:
             return reason, []
         time_s = m.time_usec * 1e-6
-        v = self._vehicle(key[0])
-        newest = v.ownship.last_time_s
-        if self.frame is None or newest is None:
+        v = self._vehicle(key[0], create=False)
+        newest = v.ownship.last_time_s if v is not None else None
+        if v is None or self.frame is None or newest is None:
             return OwnshipRefusal.NO_FIX.value, []
         if time_s > newest + self.cfg.validation.max_future_s:
             return "time_in_future", []
@@ -196,7 +275,11 @@ class TrackerPipeline:
             return own.value, []
         track = v.tracks.get(m.target_id)
         if track is None:
-            track = v.tracks[m.target_id] = Track(self.params, self.imm)
+            track = Track(self.params, self.imm)
+            evicted = v.tracks.add(m.target_id, track)
+            if evicted is not None:
+                self.lifecycle["tracks_evicted"] += 1
+                self.events.append(Event("track_evicted", key, evicted[0], time_s, "table full"))
             self.events.append(Event("track_started", key, m.target_id, time_s))
         last = track.last_time_s
         if last is not None and time_s <= last:
@@ -206,24 +289,43 @@ class TrackerPipeline:
         z = np.array([m.range_m, m.bearing_rad, m.elevation_rad], dtype=np.float64)
         r = measurement_noise(m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
         out: TrackOutput = track.process(time_s, z, r, own.position_enu_m, rotation)
+        v.tracks.measured(m.target_id)
         if not track.healthy():
-            del v.tracks[m.target_id]
+            v.tracks.remove(m.target_id)
             self.events.append(Event("track_diverged", key, m.target_id, time_s, "covariance"))
             return "track_diverged", []
         estimate = locate(self.frame, m.target_id, m.time_usec, out, own.position_enu_m)
         return ("outlier" if out.gated else None), [estimate]
 
 
-def invalid_measurement(m: Message) -> str | None:
-    """The first thing wrong with a measurement's values, or None."""
+def invalid_measurement(m: Message, limits: ValidationConfig | None = None) -> str | None:
+    """The first thing wrong with a measurement's values, or None.
+
+    Beyond NaN and the plainly impossible, every field is bounded to what a sensor and the
+    wire can carry (``limits``, the tracker's [validation]): a "no return" range of FLT_MAX,
+    a sigma of 1e30 or of 1e-30 would otherwise reach the filter and overflow its estimate.
+    """
+    lim = limits if limits is not None else ValidationConfig()
     values = (m.range_m, m.bearing_rad, m.elevation_rad)
     sigmas = (m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
     if not all(math.isfinite(v) for v in (*values, *sigmas)):
         return "not_finite"
     if m.range_m <= 0.0:
         return "range_not_positive"
+    if m.range_m > lim.max_range_m:
+        return "range_beyond_limit"
+    if abs(m.bearing_rad) > 2.0 * math.pi:
+        return "bearing_out_of_range"
     if abs(m.elevation_rad) > math.pi / 2:
         return "elevation_out_of_range"
     if min(sigmas) <= 0.0:
         return "sigma_not_positive"
+    if m.range_sigma_m < lim.min_range_sigma_m or min(sigmas[1:]) < lim.min_angle_sigma_rad:
+        return "sigma_below_sensor_limit"
+    if (
+        m.range_sigma_m > lim.max_range_m
+        or m.bearing_sigma_rad > math.pi
+        or m.elevation_sigma_rad > math.pi / 2
+    ):
+        return "sigma_beyond_limit"
     return None

@@ -58,11 +58,15 @@ def test_sender_restart_reinitiates_instead_of_diverging() -> None:
     assert TrackStatus(before[-1].status) is TrackStatus.TRACKING
     kinds(p)
     after = fly(p, uav, 0.0, 20.0, measure_until=20.0)  # the UAV rebooted: its clock is back at 0
+    # the new timeline is believed once it has held for confirm_s (10 s of its own clock);
+    # until then its fixes are unconfirmed and the old track goes on
     assert kinds(p)[:3] == ["sender_restart", "track_dropped", "track_started"]
     assert TrackStatus(after[0].status) is TrackStatus.INITIATING
-    assert after[-1].update_count == 21
+    assert after[0].time_usec == 10_000_000 and after[-1].update_count == 11
     c = p.sources[(1, 1)]
-    assert c.rejected.get("out_of_order", 0) == 0 and c.reconciles()
+    assert c.rejected["ownship_timeline_unconfirmed"] == 50  # 0.0 .. 9.8 s at 5 Hz
+    # the 10 measurements of those 10 s find no ownship of theirs (or the old track's, later)
+    assert c.rejected.total() == 60 and c.reconciles()
     assert after[-1].nis < 20  # a healthy track, not one dragged across the restart
 
 
