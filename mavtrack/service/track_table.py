@@ -1,7 +1,7 @@
 """One vehicle's tracks: bounded in number, aged in time without walking the idle ones.
 
-Tracks are kept in two queues in the order they were last measured: the live ones (tracking or
-initiating) and the coasting ones. Aging at a fix looks only at the fronts of the queues, the
+Tracks are kept in three queues, each in the order its tracks were last measured: those still
+initiating (one measurement so far), the tracking ones and the coasting ones. Aging at a fix looks only at the fronts of the queues, the
 stalest, and stops at the first one young enough, so the work per fix is the number of tracks
 that change state plus one, whatever the number of idle tracks. (The order is that of the
 measurements' arrival, which is their time order per track and very nearly across tracks: a
@@ -36,54 +36,67 @@ class TrackTable:
         if max_tracks < 1:
             raise ValueError(f"max_tracks must be >= 1, got {max_tracks}")
         self.max_tracks = max_tracks
+        # three queues, each in the order its tracks were last measured (stalest first)
+        self._initiating: OrderedDict[int, Track] = OrderedDict()  # one measurement so far
         self._live: OrderedDict[int, Track] = OrderedDict()
         self._coasting: OrderedDict[int, Track] = OrderedDict()
 
-    def __len__(self) -> int:
-        return len(self._live) + len(self._coasting)
+    def _queues(self) -> tuple[OrderedDict[int, Track], ...]:
+        return (self._coasting, self._initiating, self._live)  # the order of eviction
 
-    def __contains__(self, target_id: int) -> bool:
-        return target_id in self._live or target_id in self._coasting
+    def __len__(self) -> int:
+        return sum(len(q) for q in self._queues())
+
+    def __contains__(self, target_id: object) -> bool:
+        return any(target_id in q for q in self._queues())
 
     def __iter__(self) -> Iterator[int]:
         return iter(self.ids())
 
     def ids(self) -> list[int]:
-        return sorted([*self._live, *self._coasting])
+        return sorted(t for q in self._queues() for t in q)
 
     def get(self, target_id: int) -> Track | None:
-        track = self._live.get(target_id)
-        return track if track is not None else self._coasting.get(target_id)
+        for q in self._queues():
+            track = q.get(target_id)
+            if track is not None:
+                return track
+        return None
 
     def add(self, target_id: int, track: Track) -> tuple[int, Track] | None:
-        """Keep a new track; returns the stalest one if it had to make room for it."""
+        """Keep a new track; returns the one evicted to make room for it, if any: the stalest
+        coasting track, else the stalest initiating one (a false alarm, most likely), else
+        the stalest tracking one."""
         evicted = None
         if len(self) >= self.max_tracks:
-            queue = self._coasting if self._coasting else self._live
+            queue = next(q for q in self._queues() if q)
             evicted = queue.popitem(last=False)
-        self._live[target_id] = track
+        self._initiating[target_id] = track
         return evicted
 
     def measured(self, target_id: int) -> None:
-        """A measurement reached the track: it is the freshest now."""
-        track = self._coasting.pop(target_id, None)
-        if track is not None:
-            self._live[target_id] = track
-        else:
-            self._live.move_to_end(target_id)
+        """A measurement reached the track: it is the freshest of its queue now."""
+        track = self.get(target_id)
+        if track is None:
+            return
+        self.remove(target_id)
+        (self._initiating if track.state is None else self._live)[target_id] = track
 
     def remove(self, target_id: int) -> None:
-        self._live.pop(target_id, None)
-        self._coasting.pop(target_id, None)
+        for q in self._queues():
+            q.pop(target_id, None)
 
     def clear(self) -> list[int]:
         ids = self.ids()
-        self._live.clear()
-        self._coasting.clear()
+        for q in self._queues():
+            q.clear()
         return ids
 
     def age(self, now_s: float, coast_after_s: float, lost_after_s: float) -> list[Aged]:
-        """Tracks not measured for ``coast_after_s`` coast; for ``lost_after_s``, are lost."""
+        """Tracks not measured for ``coast_after_s`` coast; for ``lost_after_s``, are lost.
+
+        A track still initiating is lost (with no estimate) after ``lost_after_s`` too.
+        """
         out: list[Aged] = []
         while self._live:
             target_id, track = next(iter(self._live.items()))
@@ -91,15 +104,16 @@ class TrackTable:
             if not age > coast_after_s:
                 break
             self._coasting[target_id] = self._live.pop(target_id)
-            if track.state is not None and track.status is TrackStatus.TRACKING:
+            if track.status is TrackStatus.TRACKING:
                 out.append(Aged(target_id, track, TrackStatus.COASTING, age))
-        while self._coasting:
-            target_id, track = next(iter(self._coasting.items()))
-            age = now_s - _last_time(track, now_s)
-            if not age > lost_after_s:
-                break
-            del self._coasting[target_id]
-            out.append(Aged(target_id, track, TrackStatus.LOST, age))
+        for queue in (self._coasting, self._initiating):
+            while queue:
+                target_id, track = next(iter(queue.items()))
+                age = now_s - _last_time(track, now_s)
+                if not age > lost_after_s:
+                    break
+                del queue[target_id]
+                out.append(Aged(target_id, track, TrackStatus.LOST, age))
         return out
 
 
