@@ -1,15 +1,17 @@
 """One vehicle's tracks: bounded in number, aged in time without walking the idle ones.
 
 Tracks are kept in three queues, each in the order its tracks were last measured: those still
-initiating (one measurement so far), the tracking ones and the coasting ones. Aging at a fix looks only at the fronts of the queues, the
-stalest, and stops at the first one young enough, so the work per fix is the number of tracks
-that change state plus one, whatever the number of idle tracks. (The order is that of the
-measurements' arrival, which is their time order per track and very nearly across tracks: a
-track measured a little out of order across targets ages at most that little late.)
+initiating (one measurement so far), the tracking ones and the coasting ones. Aging at a fix
+looks only at the fronts of the queues, the stalest, and stops at the first one young enough,
+so the work per fix is the number of tracks that change state plus one, whatever the number of
+idle tracks. (The order is that of the measurements' arrival, which is their time order per
+track and very nearly across tracks: a track measured a little out of order across targets
+ages at most that little late.)
 
 Every track ages out, initiating ones included: a track that never got past its first
 measurement is deleted ``lost_after_s`` after it (with no estimate: it has no velocity to
-predict with). At ``max_tracks`` the stalest track makes room for a new one (evicted, counted).
+predict with). At ``max_tracks`` a new track is given room by evicting (counted) the stalest
+coasting track, else the stalest initiating one, else the stalest tracking one.
 """
 
 from __future__ import annotations

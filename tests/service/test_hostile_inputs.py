@@ -7,6 +7,7 @@ track, went blind or grew without bound.
 from __future__ import annotations
 
 import json
+
 import numpy as np
 import pytest
 
@@ -63,7 +64,7 @@ def fly(p: TrackerPipeline, t0: float, t1: float, extra=None, uav: Codec | None 
 
 def ownship_at(codec: Codec, t: float, *, time_boot_ms: int | None = None, shift_e_m=0.0) -> bytes:
     """A GLOBAL_POSITION_INT of the synthetic UAV at ``t``, optionally stamped or moved."""
-    lat, lon, alt = geodesy.enu_to_geodetic(observer_enu(t) + [shift_e_m, 0, 0], *ORIGIN)
+    lat, lon, alt = geodesy.enu_to_geodetic(observer_enu(t) + np.array([shift_e_m, 0, 0]), *ORIGIN)
     msg = dialect.MAVLink_global_position_int_message(
         time_boot_ms=round(t * 1000) if time_boot_ms is None else time_boot_ms,
         lat=round(float(lat) * 1e7),
@@ -207,7 +208,8 @@ def test_a_gps_jump_of_a_few_seconds_is_refused_and_puts_no_target_off(jump_m) -
         t = k / 5
         if t not in jumping:
             est += feed(p, ownship_frame(uav, t))
-        est += sum((feed(p, raw) for raw in fixes(t)), [])
+        for raw in fixes(t):
+            est += feed(p, raw)
         if k % 5 == 0:
             est += feed(p, measurement_frame(uav, t, np.random.default_rng(k)))
     tracking = [e for e in est if e.status == TrackStatus.TRACKING and e.time_usec > 30e6]
@@ -376,7 +378,7 @@ def test_a_configured_address_never_moves() -> None:
 
 
 def test_a_malformed_bound_source_is_a_config_error() -> None:
-    with pytest.raises(ConfigError, match="sources.allowed"):
+    with pytest.raises(ConfigError, match=r"sources\.allowed"):
         from_overrides(TrackerConfig, ['sources.allowed=["1/1@127.0.0.1:99999"]'])
 
 
