@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -19,6 +19,7 @@ from mavtrack.mavlink.signing import (
     SIGNATURE_LEN,
     SignatureVerifier,
     SigningKey,
+    Stream,
     signing_timestamp,
 )
 
@@ -174,6 +175,19 @@ class Codec:
     @property
     def signing(self) -> bool:
         return self._verifier is not None
+
+    def signing_streams(self) -> dict[Stream, int]:
+        """Each incoming signed stream's last accepted timestamp, (link id, system id,
+        component id) -> 10 us units since 2015; empty without a key. Saved across restarts
+        by ``mavtrack.mavlink.signing_state``."""
+        return {} if self._verifier is None else self._verifier.streams()
+
+    def restore_signing_streams(self, streams: Mapping[Stream, int]) -> None:
+        """Load saved last timestamps (each stream keeps the later one): a frame not newer
+        than its stream's is then a replay. ValueError without a key or for a bad value."""
+        if self._verifier is None:
+            raise ValueError("signing streams can only be restored with a signing key")
+        self._verifier.restore(streams)
 
     @property
     def rejected_total(self) -> RejectCounts:

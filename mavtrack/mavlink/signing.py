@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import os
 import stat
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Final
@@ -26,6 +27,9 @@ SIGNATURE_LEN: Final = 13  # link id + timestamp + signature
 IFLAG_SIGNED: Final = 0x01
 EPOCH_2015_UNIX_S: Final = 1_420_070_400
 NEW_STREAM_MAX_AGE: Final = 6_000_000  # 1 minute in 10 us units, as the specification says
+MAX_TIMESTAMP: Final = 2**48 - 1  # the wire field is 6 bytes
+
+Stream = tuple[int, int, int]  # (link id, system id, component id)
 
 
 def signing_timestamp(unix_usec: int) -> int:
@@ -78,11 +82,39 @@ class SignatureVerifier:
     Streams are (link id, system id, component id). A stream seen for the first time must not
     be more than a minute behind ``now`` (the signing clock of the receiver), so an old
     recording cannot be replayed as a new stream.
+
+    The last timestamps can be saved (:meth:`streams`) and loaded after a restart
+    (:meth:`restore`), so that a frame captured before the restart is still a replay after it.
+    A restored stream also keeps the one-minute rule until its first genuine frame since the
+    restore: loading a state never accepts a frame that a fresh start would refuse.
     """
 
     def __init__(self, key: SigningKey) -> None:
         self._secret = key.secret
-        self._last: dict[tuple[int, int, int], int] = {}
+        self._last: dict[Stream, int] = {}
+        self._restored: set[Stream] = set()  # loaded, no genuine frame since: still "new"
+
+    def streams(self) -> dict[Stream, int]:
+        """Each stream's last accepted timestamp (a copy), to persist across restarts."""
+        return dict(self._last)
+
+    def restore(self, streams: Mapping[Stream, int]) -> None:
+        """Load saved last timestamps; a stream keeps the later of its own and the loaded one.
+
+        Raises ValueError (and loads nothing) if an id is not in 0..255 or a timestamp not in
+        0..2**48-1.
+        """
+        for stream, timestamp in streams.items():
+            if len(stream) != 3 or not all(0 <= i <= 255 for i in stream):
+                raise ValueError(f"a signing stream is 3 ids in 0..255, got {stream!r}")
+            if not 0 <= timestamp <= MAX_TIMESTAMP:
+                raise ValueError(f"a signing timestamp is in 0..2**48-1, got {timestamp!r}")
+        for stream, timestamp in streams.items():
+            last = self._last.get(stream)
+            if last is None:
+                self._restored.add(stream)
+            if last is None or timestamp > last:
+                self._last[stream] = timestamp
 
     def check(self, raw: bytes, now: int | None = None) -> str | None:
         """None if the frame is good, else the reason: unsigned, bad_signature, replayed."""
@@ -97,7 +129,10 @@ class SignatureVerifier:
         last = self._last.get(stream)
         if last is not None and timestamp <= last:
             return "replayed"
-        if last is None and now is not None and timestamp + NEW_STREAM_MAX_AGE < now:
+        new = last is None or stream in self._restored
+        if new and now is not None and timestamp + NEW_STREAM_MAX_AGE < now:
             return "replayed"
         self._last[stream] = timestamp
+        if self._restored:
+            self._restored.discard(stream)
         return None

@@ -15,20 +15,23 @@ import asyncio
 import json
 import signal
 import sys
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from mavtrack.config import TrackerConfig
-from mavtrack.mavlink import Codec, Message, TlogWriter, dialect
+from mavtrack.mavlink import Codec, Frame, Message, TlogWriter, dialect
 from mavtrack.mavlink.signing import SigningKey
+from mavtrack.mavlink.signing_state import SigningStateStore
 
+from .binding import Address
 from .clock import wall_usec
 from .heartbeat import heartbeat, send_heartbeats
 from .pipeline import TrackerPipeline
 from .udp import UdpLink
 
-YIELD_EVERY = 64  # datagrams processed between yields to the loop (heartbeats, receiving)
+YIELD_EVERY = 64  # frames (or datagrams of junk) between yields to the loop (heartbeats, ...)
 
 
 class RateLimitedLog:
@@ -71,6 +74,7 @@ class TrackerService:
         self.pipeline = TrackerPipeline(cfg)
         self.tlog = tlog
         self.datagrams = 0
+        self.encode_errors: Counter[str] = Counter()  # messages that could not be sent, by type
         self.log = RateLimitedLog(cfg.service.log_interval_s)
         self._clock_s: Callable[[], float] = (
             clock_s if clock_s is not None else (lambda: wall_usec() * 1e-6)
@@ -83,24 +87,49 @@ class TrackerService:
             self.tlog.write(wall_usec(), raw)
         return raw
 
-    def process_datagram(self, data: bytes, out: UdpLink) -> None:
+    def send(self, message: Message, out: UdpLink) -> None:
+        """Encode and send one message; one that cannot be encoded is counted, never raised."""
+        try:
+            raw = self.encode(message)
+        except ValueError as exc:  # a field beyond its wire type: nothing in it is sent
+            name = str(message.get_type())
+            self.encode_errors[name] += 1
+            self.log.log(f"encode:{name}", f"cannot send {name}: {exc}", self._clock_s())
+            return
+        out.send(raw)
+
+    def decode(self, data: bytes) -> tuple[Frame, ...]:
+        """One datagram's frames; what the codec refused is counted and logged (rate limited)."""
         self.datagrams += 1
         result = self.codec.decode(data)
-        now_s = self._clock_s()
         if result.rejected.frames or result.rejected.junk_bytes:
+            now_s = self._clock_s()
             for reason, n in result.rejected.nonzero().items():
                 self.log.log(f"decode:{reason}", f"rejected {n} x {reason} (decode)", now_s)
-        for frame in result.frames:
-            if self.tlog is not None:
-                self.tlog.write(wall_usec(), frame.raw)
-            for message in self.pipeline.handle(frame):
-                out.send(self.encode(message))
-            why = self.pipeline.last_rejection
-            if why is not None:
-                src = f"{frame.system_id}/{frame.component_id}"
-                self.log.log(why, f"rejected {frame.name} from {src}: {why}", now_s)
-            for event in self.pipeline.drain_events():
-                print(f"event {event}", file=sys.stderr, flush=True)
+        return result.frames
+
+    def process_frame(self, frame: Frame, address: Address | None, out: UdpLink) -> bool:
+        """Run one frame through the pipeline and send what it gives; True if its source is
+        allowed and bound (the one a ``udpin`` link may answer)."""
+        now_s = self._clock_s()
+        if self.tlog is not None:
+            self.tlog.write(wall_usec(), frame.raw)
+        for message in self.pipeline.handle(frame, address, now_s):
+            self.send(message, out)
+        why = self.pipeline.last_rejection
+        if why is not None:
+            src = f"{frame.system_id}/{frame.component_id}"
+            self.log.log(why, f"rejected {frame.name} from {src}: {why}", now_s)
+        for event in self.pipeline.drain_events():  # one line per kind per interval
+            self.log.log(f"event:{event.kind}", f"event {event}", now_s)
+        return self.pipeline.last_source_ok
+
+    def process_datagram(self, data: bytes, out: UdpLink, address: Address | None = None) -> bool:
+        """Every frame of one datagram; True if any came from an allowed, bound source."""
+        answered = False
+        for frame in self.decode(data):
+            answered = self.process_frame(frame, address, out) or answered
+        return answered
 
     def counters(self, links: dict[str, UdpLink]) -> dict[str, Any]:
         for link in links.values():
@@ -109,6 +138,7 @@ class TrackerService:
             "datagrams": self.datagrams,
             "frames": self.codec.frames_total,
             "decode_rejected": self.codec.rejected_total.nonzero(),
+            "encode_errors": dict(sorted(self.encode_errors.items())),
             **self.pipeline.counters(),
             "links": {name: vars(link.counters) for name, link in links.items()},
         }
@@ -130,13 +160,22 @@ class TrackerService:
 
 
 async def _receive(service: TrackerService, inbound: UdpLink, outbound: UdpLink) -> None:
+    """Frames in, estimates out; the loop is given back every ``YIELD_EVERY`` frames, so that
+    a datagram packed with frames cannot hold it (heartbeats, signals) for longer than that."""
     n = 0
     while True:
-        data, _ = await inbound.recv()
-        service.process_datagram(data, outbound)
-        n += 1
+        data, address = await inbound.recv()
+        answered = False
+        for frame in service.decode(data):
+            answered = service.process_frame(frame, address, outbound) or answered
+            n += 1
+            if n % YIELD_EVERY == 0:
+                await asyncio.sleep(0)  # stay responsive under a flood: heartbeats, signals
+        n += 1  # a datagram of junk is work too
+        if answered:
+            inbound.answer(address)  # a udpin link replies to the last valid, bound sender
         if n % YIELD_EVERY == 0:
-            await asyncio.sleep(0)  # stay responsive under a flood: heartbeats, signals
+            await asyncio.sleep(0)
 
 
 async def _report(service: TrackerService, links: dict[str, UdpLink], interval_s: float) -> None:
@@ -148,6 +187,35 @@ async def _report(service: TrackerService, links: dict[str, UdpLink], interval_s
             link.send(raw)
 
 
+def _load_signing_state(path: Path | None, service: TrackerService) -> SigningStateStore | None:
+    """The state file's streams into the codec, before the first datagram is decoded.
+
+    A corrupt file raises SigningStateError (a ValueError naming it): the service does not
+    start rather than accept the replays the file was there to refuse.
+    """
+    if path is None:
+        return None
+    store = SigningStateStore(path, service.cfg.service.log_interval_s)
+    n = store.load_into(service.codec)
+    print(f"signing state {path}: {n} streams loaded", file=sys.stderr, flush=True)
+    return store
+
+
+def _save_signing_state(store: SigningStateStore, service: TrackerService) -> None:
+    """Save if the streams changed; a failure is logged (rate limited), never raised."""
+    line = store.try_save(service.codec, asyncio.get_running_loop().time())
+    if line is not None:
+        print(line, file=sys.stderr, flush=True)
+
+
+async def _save_signing_state_every(
+    store: SigningStateStore, service: TrackerService, interval_s: float
+) -> None:
+    while True:
+        await asyncio.sleep(interval_s)
+        _save_signing_state(store, service)
+
+
 async def run_service(
     cfg: TrackerConfig,
     listen: str,
@@ -155,12 +223,15 @@ async def run_service(
     *,
     tlog_path: Path | None = None,
     signing_key: SigningKey | None = None,
+    signing_state: Path | None = None,
     stop: asyncio.Event | None = None,
     ready: asyncio.Future[int] | None = None,
 ) -> dict[str, Any]:
     """Serve until ``stop`` is set (or the task is cancelled); return the final counters.
 
-    ``ready`` gets the bound port once the service listens.
+    ``ready`` gets the bound port once the service listens. ``signing_state`` (with a key) is
+    the file of the signing streams' last timestamps: loaded at start, saved every
+    ``counters_interval_s`` when changed and at the stop (see mavtrack.mavlink.signing_state).
     """
     stop = stop or asyncio.Event()
     tlog = TlogWriter(tlog_path) if tlog_path is not None else None
@@ -168,6 +239,7 @@ async def run_service(
         inbound = await UdpLink.open(listen, queue_size=cfg.service.queue_size)
         async with inbound, await UdpLink.open(send_to) as outbound:
             service = TrackerService(cfg, tlog, signing_key)
+            store = _load_signing_state(signing_state, service)
             links = {"in": inbound, "out": outbound}
             host, port = inbound.local_address[:2]
             print(f"listening on udpin:{host}:{port}", file=sys.stderr, flush=True)
@@ -191,14 +263,20 @@ async def run_service(
                         ),
                         tg.create_task(_report(service, links, cfg.service.counters_interval_s)),
                     ]
+                    if store is not None:
+                        interval_s = cfg.service.counters_interval_s
+                        saver = _save_signing_state_every(store, service, interval_s)
+                        tasks.append(tg.create_task(saver))
                     await stop.wait()
                     for task in tasks:
                         task.cancel()
             finally:
                 # what is already queued is still processed: nothing received is lost at stop
                 while inbound.pending():
-                    data, _ = await inbound.recv()
-                    service.process_datagram(data, outbound)
+                    data, address = await inbound.recv()
+                    service.process_datagram(data, outbound, address)
+                if store is not None:  # after the last queued datagram: nothing accepted is lost
+                    _save_signing_state(store, service)
             return service.counters(links)
     finally:
         if tlog is not None:
@@ -211,6 +289,7 @@ def main(
     send_to: str,
     tlog_path: Path | None = None,
     signing_key: SigningKey | None = None,
+    signing_state: Path | None = None,
 ) -> int:
     """Run under asyncio with SIGINT/SIGTERM stopping it; print the final counters as JSON."""
 
@@ -220,7 +299,13 @@ def main(
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, stop.set)
         return await run_service(
-            cfg, listen, send_to, tlog_path=tlog_path, signing_key=signing_key, stop=stop
+            cfg,
+            listen,
+            send_to,
+            tlog_path=tlog_path,
+            signing_key=signing_key,
+            signing_state=signing_state,
+            stop=stop,
         )
 
     counters = asyncio.run(_main())

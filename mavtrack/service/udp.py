@@ -1,7 +1,12 @@
 """asyncio UDP endpoints in pymavlink's terms: ``udpin`` listens, ``udpout`` sends.
 
-A ``udpin`` link binds HOST:PORT and answers whoever sent to it last (as mavutil does); a
-``udpout`` link sends to HOST:PORT from an ephemeral port and also receives the replies.
+A ``udpin`` link binds HOST:PORT and answers the peer its owner names with
+:meth:`UdpLink.answer`: the owner calls it with a datagram's sender after it decoded a valid
+frame from that datagram (with a signing key, the codec returns only verified frames). The
+link never moves its peer by itself: mavutil's udpin answers whoever sent last, so one junk
+datagram a second from a stranger would take every reply (with signing on, too). A
+``udpout`` link sends to HOST:PORT from an ephemeral port and also receives the replies; its
+peer is fixed.
 Received datagrams wait in a bounded queue: when it is full the oldest is dropped and counted,
 so a flood can cost data but never memory or responsiveness. Before that queue stands the
 kernel's socket buffer: asyncio reads one datagram per loop iteration, so under a flood it is
@@ -31,7 +36,8 @@ class LinkCounters:
     datagrams_dropped_overflow: int = 0  # oldest dropped when our queue was full
     datagrams_dropped_kernel: int | None = None  # socket buffer full (Linux /proc), else None
     datagrams_sent: int = 0
-    send_without_peer: int = 0  # udpin before anyone has sent to it
+    send_without_peer: int = 0  # udpin before its owner named a peer (answer())
+    peer_changes: int = 0  # udpin: answer() moved the peer from one address to another
     send_errors: int = 0
     bytes_received: int = 0
     bytes_sent: int = 0
@@ -116,6 +122,25 @@ class UdpLink:
                     return self.counters.datagrams_dropped_kernel
         return self.counters.datagrams_dropped_kernel
 
+    @property
+    def peer(self) -> Address | None:
+        """Where :meth:`send` goes: udpout's HOST:PORT; for udpin what :meth:`answer` named."""
+        return self._peer
+
+    def answer(self, addr: Address) -> bool:
+        """Send to ``addr`` from now on (udpin); True if that moved the peer.
+
+        Call it with a datagram's sender once a valid frame (with a key: a verified one) was
+        decoded from that datagram, from a source the owner accepts: received bytes alone never
+        move the peer. On a udpout link it does nothing (its peer is HOST:PORT) and is False.
+        """
+        if not self.endpoint.is_listener or addr == self._peer:
+            return False
+        if self._peer is not None:
+            self.counters.peer_changes += 1
+        self._peer = addr
+        return True
+
     def send(self, data: bytes) -> bool:
         """Send one datagram to the peer; False (counted) when there is none yet."""
         if self._transport is None or self._transport.is_closing():
@@ -157,8 +182,6 @@ class UdpLink:
     def _received(self, data: bytes, addr: Address) -> None:
         self.counters.datagrams_received += 1
         self.counters.bytes_received += len(data)
-        if self.endpoint.is_listener:
-            self._peer = addr  # reply to whoever sent last, as mavutil's udpin does
         if len(self._queue) >= self._queue_size:
             self._queue.popleft()
             self.counters.datagrams_dropped_overflow += 1
