@@ -32,7 +32,8 @@ def test_point_functions_equal_vector_functions(la, lo, al, la0, lo0, al0) -> No
     enu = frame.to_enu(la, lo, al)
     np.testing.assert_allclose(enu, geodesy.geodetic_to_enu(la, lo, al, la0, lo0, al0), atol=1e-6)
     back = frame.to_geodetic(enu)
-    np.testing.assert_allclose(back[:2], [la, lo], atol=1e-9)
+    assert abs(back[0] - la) < 1e-9
+    assert abs((back[1] - lo + 180.0) % 360.0 - 180.0) < 1e-9  # -180 and 180 are one meridian
     assert abs(back[2] - al) < 1e-5
 
 
