@@ -95,6 +95,18 @@ def _signing_key(args: argparse.Namespace) -> SigningKey | None:
     return key
 
 
+def _signing_state(args: argparse.Namespace) -> Path | None:
+    """--signing-state, by default next to the key: KEY.serve.state.json, KEY.station.state.json
+    (one per command, so a tracker and a station sharing a key never share a state file)."""
+    if args.signing_key is None:
+        if args.signing_state is not None:
+            raise ValueError("--signing-state needs --signing-key")
+        return None
+    if args.signing_state is not None:
+        return Path(args.signing_state)
+    return Path(f"{args.signing_key}.{args.command}.state.json")
+
+
 def _sim(args: argparse.Namespace) -> int:
     from sim.uav import main
 
@@ -115,17 +127,20 @@ def _sim(args: argparse.Namespace) -> int:
 def _serve(args: argparse.Namespace) -> int:
     from .service.serve import main
 
-    key = _signing_key(args)
-    return main(_tracker_config(args), args.listen, args.out, args.tlog, signing_key=key)
+    key, state = _signing_key(args), _signing_state(args)
+    return main(
+        _tracker_config(args), args.listen, args.out, args.tlog, signing_key=key,
+        signing_state=state,
+    )  # fmt: skip
 
 
 def _station(args: argparse.Namespace) -> int:
     from sim.station import main
 
-    key = _signing_key(args)
+    key, state = _signing_key(args), _signing_state(args)
     return main(
         args.listen, args.csv, args.truth, args.tlog, args.idle_exit, args.json, args.plots,
-        signing_key=key,
+        signing_key=key, signing_state=state, trackers=args.tracker, target_id=args.target,
     )  # fmt: skip
 
 
@@ -214,6 +229,16 @@ def _add_signing(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_signing_state(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--signing-state",
+        type=Path,
+        metavar="FILE",
+        help="with --signing-key: keep the signed streams' last timestamps here across restarts "
+        "(default: KEY.COMMAND.state.json); a corrupt file stops the start (exit 2)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mavtrack", description="MAVLink-connected maneuvering-target tracker"
@@ -270,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     se.add_argument("--tlog", type=Path, help="record what is received and sent")
     _add_signing(se)
+    _add_signing_state(se)
     _add_set(se)
     se.set_defaults(func=_serve)
 
@@ -278,10 +304,27 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--csv", type=Path, help="write every estimate here")
     st.add_argument("--truth", type=Path, help="truth CSV from 'mavtrack sim --truth': score it")
     st.add_argument("--tlog", type=Path)
-    st.add_argument("--idle-exit", type=_positive_float, help="exit after S s without data")
+    st.add_argument(
+        "--idle-exit", type=_positive_float, help="exit after S s without data from the tracker"
+    )
     st.add_argument("--json", type=Path, help="write the score and counters here")
     st.add_argument("--plots", type=Path, help="write figures of the scored run here")
+    st.add_argument(
+        "--tracker",
+        action="append",
+        default=[],
+        metavar="SYS/COMP[@HOST[:PORT]]",
+        help="accept estimates only from this source (repeatable; HOST an IP address); "
+        "default: the first source heard with a valid estimate, at its first address",
+    )
+    st.add_argument(
+        "--target",
+        type=int,
+        metavar="ID",
+        help="score this target (default: every target on truth times, the most-estimated first)",
+    )
     _add_signing(st)
+    _add_signing_state(st)
     st.set_defaults(func=_station)
 
     de = sub.add_parser("demo", help="sim, serve and station as three processes on loopback")

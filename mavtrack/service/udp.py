@@ -128,7 +128,8 @@ class UdpLink:
         return self._peer
 
     def answer(self, addr: Address) -> bool:
-        """Send to ``addr`` from now on (udpin); True if that moved the peer.
+        """Send to ``addr`` from now on (udpin); True if it was not the peer already (the
+        first one too; ``counters.peer_changes`` counts only moves from one to another).
 
         Call it with a datagram's sender once a valid frame (with a key: a verified one) was
         decoded from that datagram, from a source the owner accepts: received bytes alone never

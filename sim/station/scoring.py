@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -15,12 +17,92 @@ from ..truth_csv import TruthRecord
 from .receiver import DEG_E7, StationEstimate
 
 
+@dataclass(frozen=True)
+class TargetScore:
+    """One target's scoring: its result, or why there is none."""
+
+    target_id: int
+    estimates: int  # of the target, as given
+    on_truth_times: int  # truth measurement times with an estimate of the target
+    result: ScenarioResult | None  # None when it could not be scored
+    error: str | None = None  # then why
+
+
+def on_truth_times(
+    station_estimates: Iterable[StationEstimate], truth: TruthRecord
+) -> dict[int, tuple[int, int]]:
+    """Per target: (estimates, truth measurement times with one), in target id order."""
+    step_of = _step_of(truth)
+    given: Counter[int] = Counter()
+    steps: dict[int, set[int]] = {}
+    for e in station_estimates:
+        given[e.target_id] += 1
+        k = step_of.get(e.time_usec)
+        if k is not None:
+            steps.setdefault(e.target_id, set()).add(k)
+    return {t: (given[t], len(steps.get(t, ()))) for t in sorted(given)}
+
+
+def score_targets(
+    station_estimates: Iterable[StationEstimate],
+    truth: TruthRecord,
+    target_id: int | None = None,
+) -> list[TargetScore]:
+    """Score ``target_id``, or every target with an estimate on a truth time, the one with the
+    most such first (ties: the lowest id): the first with a result is the main one.
+
+    A target whose estimates cannot be scored (whoever sent them) carries its error and does
+    not stop the others. Raises ValueError (as :func:`score`) only when there is nothing to
+    score at all: no estimates, none on a truth time, nothing of a named ``target_id``, or
+    no target that could be scored.
+    """
+    estimates = list(station_estimates)
+    by_target: dict[int, list[StationEstimate]] = {}
+    for e in estimates:
+        by_target.setdefault(e.target_id, []).append(e)
+    if target_id is not None:  # none of it: all, for score()'s own message on what is missing
+        mine = by_target.get(target_id) or estimates
+        return [_score_one(mine, truth, target_id, raising=True)]
+    counts = on_truth_times(estimates, truth)
+    order = sorted((t for t, (_, n) in counts.items() if n > 0), key=lambda t: (-counts[t][1], t))
+    if not order:
+        score(estimates, truth)  # raises: no estimates, or none at a truth time
+    scores = [_score_one(by_target[t], truth, t, raising=False) for t in order]
+    if all(s.result is None for s in scores):
+        errors = "; ".join(f"target {s.target_id}: {s.error}" for s in scores[:3])
+        raise ValueError(f"no target could be scored ({errors})")
+    main = next(s for s in scores if s.result is not None)
+    return [main, *(s for s in scores if s is not main)]
+
+
+def _score_one(
+    mine: list[StationEstimate], truth: TruthRecord, target_id: int, *, raising: bool
+) -> TargetScore:
+    """``mine``: the estimates of ``target_id``."""
+    step_of = _step_of(truth)
+    n_on = len({step_of[e.time_usec] for e in mine if e.time_usec in step_of})
+    try:
+        result = score(mine, truth, target_id)
+    except (ValueError, ArithmeticError) as exc:  # LinAlgError is a ValueError
+        if raising:
+            raise ValueError(str(exc)) from exc
+        return TargetScore(target_id, len(mine), n_on, None, str(exc))
+    return TargetScore(target_id, len(mine), n_on, result)
+
+
+def _step_of(truth: TruthRecord) -> dict[int, int]:
+    """The truth's measurement step of each time, as ``time_usec == round(t * 1e6)``."""
+    times_usec = np.round(truth.times_s * 1e6).astype(np.int64)
+    return {int(u): k for k, u in enumerate(times_usec)}
+
+
 def score(
     station_estimates: Iterable[StationEstimate],
     truth: TruthRecord,
     target_id: int | None = None,
 ) -> ScenarioResult:
-    """Table 2's convergence of one target's estimates (default: the lowest target id).
+    """Table 2's convergence of one target's estimates (default: the target with the most
+    estimates on truth times, ties to the lowest id).
 
     Estimates are aligned to the truth's measurement times by ``time_usec == round(t * 1e6)``;
     a truth time without an estimate is NaN (it says nothing either way about convergence),
@@ -31,12 +113,15 @@ def score(
     estimates = list(station_estimates)
     if not estimates:
         raise ValueError("no estimates were received: nothing to score")
-    tid = min(e.target_id for e in estimates) if target_id is None else target_id
+    if target_id is None:
+        counts = on_truth_times(estimates, truth)
+        tid = min(counts, key=lambda t: (-counts[t][1], t))
+    else:
+        tid = target_id
     mine = [e for e in estimates if e.target_id == tid]
     if not mine:
         raise ValueError(f"no estimates of target {tid} were received: nothing to score")
-    times_usec = np.round(truth.times_s * 1e6).astype(np.int64)
-    step_of = {int(u): k for k, u in enumerate(times_usec)}
+    step_of = _step_of(truth)
     picked: dict[int, StationEstimate] = {}
     for e in mine:
         k = step_of.get(e.time_usec)

@@ -75,7 +75,11 @@ def test_tracker_killed_and_restarted_reacquires_and_station_marks_the_gap(
     truth = str(tmp_path / "truth.csv")
     with Group(tmp_path) as g:
         station_port, port = free_udp_port(), free_udp_port()  # the tracker's kept on restart
-        station = g.station("station", station_port, "--truth", truth)
+        # a tracker restarted on the same port sends from a new source port: bound by host,
+        # the station takes it at once (bound to its first address, only after 10 s silence)
+        station = g.station(
+            "station", station_port, "--truth", truth, "--tracker", "1/191@127.0.0.1"
+        )
         serve1 = g.serve("serve1", port, station_port)  # both start at once (imports take s)
         assert (station.wait_for_port(), serve1.wait_for_port()) == (station_port, port)
         sim = g.sim("uav", port, SPEED, 1, f"--set=run.duration_s={DURATION_S}")

@@ -108,11 +108,14 @@ def test_counts_messages_by_type_and_source() -> None:
         "1/1": {"HEARTBEAT": 1, "MAVTRACK_TRACK_ESTIMATE": 1},
         "1/191": {"ADSB_VEHICLE": 1, "HEARTBEAT": 1, "MAVTRACK_TRACK_ESTIMATE": 2},
     }
-    assert c["estimates"] == 3 and c["estimates_by_target"] == {"1": 2, "9": 1}
+    # the tracker is the first source heard with a valid estimate: the UAV's is refused
+    assert c["estimates"] == 2 and c["estimates_by_target"] == {"1": 2}
+    assert c["refused_estimates"] == {"not_tracker": 1}
+    assert c["tracker"] == {"sources": ["1/191"], "chosen": "first_heard", "rebinds": 0}
     assert c["targets"]["1"]["status"] == "TRACKING"
     assert c["targets"]["1"]["last_time_usec"] == 2_000_000
-    assert [e.wall_time_usec for e in station.estimates] == [WALL_USEC] * 3
-    assert (station.estimates[2].system_id, station.estimates[2].component_id) == (1, 1)
+    assert [e.wall_time_usec for e in station.estimates] == [WALL_USEC] * 2
+    assert (station.estimates[1].system_id, station.estimates[1].component_id) == (1, 191)
 
 
 def test_decoded_fields_are_recorded() -> None:
