@@ -83,6 +83,10 @@ class OwnshipHistory:
         return len(self._fixes)
 
     @property
+    def max_fixes(self) -> int:
+        return self._fixes.maxlen or 0
+
+    @property
     def times_s(self) -> tuple[float, ...]:
         """The fixes' times, oldest first."""
         return tuple(self._times)

@@ -14,15 +14,20 @@ neighbours in time puts it: off the trapezoid of their velocities by at most
 ``position_tolerance_m`` plus what ``max_acceleration_mps2`` can add (a dt^2 / 4, the most a
 bounded acceleration can move a path from the trapezoid of its end velocities).
 
-``time_boot_ms`` is a uint32 of milliseconds and wraps after 49.7 days: a clock that goes from
-the top quarter of its range to the bottom quarter is unwrapped (a restart after more than 37
-days up is therefore read as a wrap; its new timeline then takes ``confirm_s`` to hold).
+``time_boot_ms`` is a uint32 of milliseconds and wraps after 49.7 days: a fix is unwrapped into
+the wrap (before, at or after the timeline's) that puts it in line, so the clock goes on across
+the wrap and a late fix from before it stays where it was. A fix in line with no wrap is out of
+line: one far behind is a restart's candidate, on its own clock from zero. (A link silent across
+the very moment of the wrap for longer than ``max_step_ahead_s`` is therefore taken for a
+restart.)
 
 Pure: no clock, no I/O; the caller converts geodetic fixes to the tracker's frame.
 """
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Final
@@ -31,9 +36,7 @@ import numpy as np
 
 from .ownship import FixRejection, OwnshipFix, OwnshipHistory
 
-WRAP_MS: Final = 1 << 32  # time_boot_ms is a uint32
-_TOP_QUARTER_MS: Final = 3 << 30
-_BOTTOM_QUARTER_MS: Final = 1 << 30
+WRAP_S: Final = (1 << 32) * 1e-3  # time_boot_ms is a uint32 of milliseconds
 
 
 class TimelineRefusal(StrEnum):
@@ -91,6 +94,20 @@ def implausible(earlier: OwnshipFix, later: OwnshipFix, limits: TimelineLimits) 
     return not off_m <= allowed_m  # NaN is implausible too
 
 
+@dataclass
+class _Candidate:
+    """A timeline not (yet) believed: where it began and its latest fixes."""
+
+    first: OwnshipFix
+    first_received_s: float | None  # the receiver's clock when it began (None: no clock)
+    epoch: int  # wraps of its time_boot_ms
+    fixes: deque[OwnshipFix]  # its newest fixes, as many as the history keeps
+
+    @property
+    def last(self) -> OwnshipFix:
+        return self.fixes[-1]
+
+
 class OwnshipTimeline:
     """The believed history of one ownship source, and the candidate new timeline if any."""
 
@@ -98,23 +115,24 @@ class OwnshipTimeline:
         self.history = history
         self.limits = limits
         self._epoch = 0  # wraps of time_boot_ms on the believed timeline
-        self._last_raw_ms: int | None = None  # of the newest believed fix
-        self._candidate: list[OwnshipFix] = []
-        self._candidate_epoch = 0
-        self._candidate_last_raw_ms = 0
+        self._candidate: _Candidate | None = None
 
     @property
     def candidate_len(self) -> int:
-        return len(self._candidate)
-
-    def time_s(self, raw_ms: int) -> float:
-        """A fix's time on the believed timeline, ``raw_ms`` unwrapped (without adding it)."""
-        return self._unwrap(raw_ms, self._epoch, self._last_raw_ms)[0]
+        return 0 if self._candidate is None else len(self._candidate.fixes)
 
     def add(
-        self, raw_ms: int, position_enu_m: np.ndarray, velocity_enu_mps: np.ndarray
+        self,
+        raw_ms: int,
+        position_enu_m: np.ndarray,
+        velocity_enu_mps: np.ndarray,
+        received_s: float | None = None,
     ) -> Decision:
         """Judge one fix (``time_boot_ms`` as sent) and keep it if it is believed.
+
+        ``received_s`` is the receiver's monotonic clock (None for frames without one): with
+        it, a new timeline must also have held ``confirm_s`` of the receiver's time, so that
+        a burst of forged fixes spaced out on their own clock cannot confirm one at once.
 
         A fix that continues the candidate timeline goes to it first: during a jump of a few
         seconds, the believed history's last fix is seconds old and its acceleration allowance
@@ -122,39 +140,44 @@ class OwnshipTimeline:
         """
         lim = self.limits
         last = self.history.last_time_s
-        time_s, epoch = self._unwrap(raw_ms, self._epoch, self._last_raw_ms)
-        fix = OwnshipFix(time_s, position_enu_m, velocity_enu_mps)
         if last is None:
-            return self._believe(fix, raw_ms, epoch)
-        extended = self._extended_candidate(raw_ms, position_enu_m, velocity_enu_mps)
-        if extended is not None:
-            self._candidate.append(extended[0])
-            self._candidate_epoch, self._candidate_last_raw_ms = extended[1], raw_ms
-            return self._confirm(last)
+            fix = OwnshipFix(raw_ms * 1e-3 + self._epoch * WRAP_S, position_enu_m, velocity_enu_mps)
+            return self._believe(fix, self._epoch)
+        cand = self._candidate
+        if cand is not None:
+            time_s, epoch = _unwrap(raw_ms, cand.epoch, cand.last.time_s, lim)
+            fix = OwnshipFix(time_s, position_enu_m, velocity_enu_mps)
+            dt = time_s - cand.last.time_s
+            if 0.0 < dt <= lim.restart_jump_s and not implausible(cand.last, fix, lim):
+                cand.fixes.append(fix)
+                cand.epoch = epoch
+                return self._confirm(last, received_s)
+        time_s, epoch = _unwrap(raw_ms, self._epoch, last, lim)
+        fix = OwnshipFix(time_s, position_enu_m, velocity_enu_mps)
         in_line = last - lim.restart_jump_s <= time_s <= last + lim.max_step_ahead_s
         if in_line and not self._off_neighbours(fix):
-            return self._believe(fix, raw_ms, epoch)
+            return self._believe(fix, epoch)
         if time_s < last - lim.restart_jump_s:  # a boot clock that started again: its own zero
             epoch = 0
             fix = OwnshipFix(raw_ms * 1e-3, position_enu_m, velocity_enu_mps)
-        self._candidate = [fix]
-        self._candidate_epoch, self._candidate_last_raw_ms = epoch, raw_ms
-        return self._confirm(last)
+        fixes: deque[OwnshipFix] = deque([fix], maxlen=self.history.max_fixes)
+        self._candidate = _Candidate(fix, received_s, epoch, fixes)
+        return self._confirm(last, received_s)
 
     def clear(self) -> None:
         self.history.clear()
-        self._candidate.clear()
-        self._epoch, self._last_raw_ms = 0, None
+        self._candidate = None
+        self._epoch = 0
 
     # -- the believed timeline --------------------------------------------------------------
 
-    def _believe(self, fix: OwnshipFix, raw_ms: int, epoch: int) -> Decision:
+    def _believe(self, fix: OwnshipFix, epoch: int) -> Decision:
         rejection: FixRejection | None = self.history.add(fix)
         if rejection is not None:
             return Refused(str(rejection))
         if self.history.last_time_s == fix.time_s:  # the newest: the clock's reference
-            self._epoch, self._last_raw_ms = epoch, raw_ms
-        self._candidate.clear()  # the believed timeline goes on: whatever else was, was not
+            self._epoch = epoch
+        self._candidate = None  # the believed timeline goes on: whatever else was, was not
         return Accepted(fix)
 
     def _off_neighbours(self, fix: OwnshipFix) -> bool:
@@ -165,36 +188,35 @@ class OwnshipTimeline:
 
     # -- a candidate new timeline -------------------------------------------------------------
 
-    def _extended_candidate(
-        self, raw_ms: int, position_enu_m: np.ndarray, velocity_enu_mps: np.ndarray
-    ) -> tuple[OwnshipFix, int] | None:
-        """The fix on the candidate's clock, if it continues the candidate timeline."""
-        if not self._candidate:
-            return None
-        prev = self._candidate[-1]
-        time_s, epoch = self._unwrap(raw_ms, self._candidate_epoch, self._candidate_last_raw_ms)
-        fix = OwnshipFix(time_s, position_enu_m, velocity_enu_mps)
-        dt = time_s - prev.time_s
-        if 0.0 < dt <= self.limits.restart_jump_s and not implausible(prev, fix, self.limits):
-            return fix, epoch
-        return None
-
-    def _confirm(self, last: float) -> Decision:
-        """The candidate becomes the timeline once it has held for ``confirm_s``."""
-        first, newest = self._candidate[0], self._candidate[-1]
-        if newest.time_s - first.time_s < self.limits.confirm_s:
+    def _confirm(self, last: float, received_s: float | None) -> Decision:
+        """The candidate becomes the timeline once it has held for ``confirm_s`` on its own
+        clock and, where there is one, on the receiver's."""
+        cand = self._candidate
+        assert cand is not None
+        confirm_s = self.limits.confirm_s
+        held_s = cand.last.time_s - cand.first.time_s
+        waited_s = (
+            math.inf
+            if received_s is None or cand.first_received_s is None
+            else received_s - cand.first_received_s
+        )
+        if held_s < confirm_s or waited_s < confirm_s:
             return Refused(TimelineRefusal.UNCONFIRMED.value)
         self.history.clear()
-        for f in self._candidate:
+        for f in cand.fixes:
             self.history.add(f)
-        self._epoch, self._last_raw_ms = self._candidate_epoch, self._candidate_last_raw_ms
-        self._candidate = []
-        restart = first.time_s < last - self.limits.restart_jump_s
-        return NewTimeline(newest, restart=restart, old_last_time_s=last)
+        self._epoch = cand.epoch
+        self._candidate = None
+        restart = cand.first.time_s < last - self.limits.restart_jump_s
+        return NewTimeline(cand.last, restart=restart, old_last_time_s=last)
 
-    @staticmethod
-    def _unwrap(raw_ms: int, epoch: int, last_raw_ms: int | None) -> tuple[float, int]:
-        wrapped = last_raw_ms is not None and last_raw_ms >= _TOP_QUARTER_MS
-        if wrapped and raw_ms < _BOTTOM_QUARTER_MS:
-            epoch += 1
-        return (raw_ms + epoch * WRAP_MS) * 1e-3, epoch
+
+def _unwrap(raw_ms: int, epoch: int, last_s: float, lim: TimelineLimits) -> tuple[float, int]:
+    """``raw_ms`` on a timeline whose newest fix is at ``last_s``: of the wraps before, at and
+    after ``epoch``, the one that puts it in line (a late fix from before the wrap, one from
+    after it), else ``epoch`` (out of line: a candidate)."""
+    for e in (epoch, epoch + 1, epoch - 1):
+        time_s = raw_ms * 1e-3 + e * WRAP_S
+        if e >= 0 and last_s - lim.restart_jump_s <= time_s <= last_s + lim.max_step_ahead_s:
+            return time_s, e
+    return raw_ms * 1e-3 + epoch * WRAP_S, epoch

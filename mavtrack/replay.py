@@ -138,10 +138,13 @@ def replay(path: str | Path, cfg: TrackerConfig) -> ReplayResult:
             if frame.name == TRACK_ESTIMATE:
                 result.recorded_estimates.append(estimate_fields(frame.message))
             continue
-        for message in pipeline.handle(frame):
+        # the recording's own receive times stand for the live service's clock (a new ownship
+        # timeline waits confirm_s of it); no addresses: a recording has none to bind
+        for message in pipeline.handle(frame, None, record.timestamp_usec * 1e-6):
             if message.get_type() == TRACK_ESTIMATE:
                 (sent,) = wire.decode(wire.encode(message)).frames
                 result.estimates.append(estimate_fields(sent.message))
+        pipeline.drain_events()  # a replay has no log to write them to
     result.defect = reader.defect
     result.rejected_records = reader.rejected.nonzero()
     result.counters = pipeline.counters()

@@ -1,23 +1,28 @@
 """Which network address each MAVLink source speaks from.
 
 A MAVLink source is named by its (system id, component id), which anyone can write into a
-frame. Without signing, the address a source's frames come from is the one thing a stranger
-on the same network cannot copy without also taking over the sender's socket: so a source is
-bound to the address it was first heard from (or to one configured for it), and frames with
-its ids from any other address are refused under their own reason.
+frame. The address a source's frames come from is harder to copy: a stranger on another port
+or host must also spoof UDP source addresses. So a source is bound to the address it was first
+heard from (or to one configured for it), and frames with its ids from any other address are
+refused under their own reason. With ``per_system`` the binding is of the whole system (every
+component of a vehicle speaks through its one link: a radio, a router), so that a stranger
+cannot feed a vehicle's tracks as a component of its own.
 
 A real sender may come back from another port (its router or its process restarted). A
 source silent at its bound address for ``rebind_after_s`` (on the receiver's monotonic
 clock) may move to the next address it is heard from; a configured address never moves. What
 only signing protects against: a stranger who speaks first, or while the real sender is
-silent, can take its ids; with a key, no frame of a stranger's is accepted at all.
+silent, or who spoofs its source address, can take its ids; with a key, no frame of a
+stranger's is accepted at all.
 
-The table is bounded (``max_entries``, least recently heard dropped first) so that forged ids
-cannot grow it; a dropped source is bound again on its next frame.
+The table is bounded (``max_entries``). When it is full, a source silent for
+``rebind_after_s`` makes room for a new one; if none is, the new source is refused
+(``source_table_full``) rather than letting a flood of forged ids push out the real ones.
 """
 
 from __future__ import annotations
 
+import ipaddress
 from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -28,17 +33,35 @@ SourceKey = tuple[int, int]  # (system id, component id)
 
 DEFAULT_REBIND_AFTER_S: Final = 10.0
 DEFAULT_MAX_ENTRIES: Final = 1024
+ADDRESS_MISMATCH: Final = "source_address_mismatch"
+TABLE_FULL: Final = "source_table_full"
+
+
+def normalized_host(host: str) -> str:
+    """An IP address in one spelling (an IPv4-mapped IPv6 address as its IPv4 address).
+
+    Raises ValueError for anything that is not an IP address (a name would need a resolver,
+    and could resolve to something else later).
+    """
+    ip = ipaddress.ip_address(host.split("%", 1)[0])
+    if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
+        ip = ip.ipv4_mapped
+    return str(ip)
 
 
 @dataclass(frozen=True)
 class FixedAddress:
-    """A configured address: ``port`` None means any port of ``host``."""
+    """A configured address: ``port`` None means any port of ``host`` (an IP address)."""
 
     host: str
     port: int | None = None
 
     def matches(self, addr: Address) -> bool:
-        return str(addr[0]) == self.host and (self.port is None or int(addr[1]) == self.port)
+        try:
+            host = normalized_host(str(addr[0]))
+        except ValueError:
+            return False
+        return host == self.host and (self.port is None or int(addr[1]) == self.port)
 
 
 @dataclass
@@ -55,6 +78,8 @@ class SourceBinding:
         fixed: Mapping[SourceKey, FixedAddress] | None = None,
         rebind_after_s: float = DEFAULT_REBIND_AFTER_S,
         max_entries: int = DEFAULT_MAX_ENTRIES,
+        *,
+        per_system: bool = False,
     ) -> None:
         if not rebind_after_s > 0.0:
             raise ValueError(f"rebind_after_s must be > 0, got {rebind_after_s}")
@@ -63,46 +88,54 @@ class SourceBinding:
         self.fixed: dict[SourceKey, FixedAddress] = dict(fixed or {})
         self.rebind_after_s = rebind_after_s
         self.max_entries = max_entries
-        self._bound: OrderedDict[SourceKey, _Bound] = OrderedDict()
+        self.per_system = per_system
+        self._bound: OrderedDict[SourceKey, _Bound] = OrderedDict()  # least recently heard first
         self.rebinds = 0  # a source that moved to a new address after its silence
 
     def __len__(self) -> int:
         return len(self._bound)
 
+    def _key(self, key: SourceKey) -> SourceKey:
+        return (key[0], 0) if self.per_system else key
+
     def address_of(self, key: SourceKey) -> Address | None:
-        bound = self._bound.get(key)
+        bound = self._bound.get(self._key(key))
         return bound.addr if bound is not None else None
 
-    def check(self, key: SourceKey, addr: Address | None, now_s: float) -> bool:
-        """True if ``addr`` is (now) the address of ``key``; binds a source heard first.
+    def check(self, key: SourceKey, addr: Address | None, now_s: float) -> str | None:
+        """None if ``addr`` is (now) the address of ``key`` (binding a source heard first),
+        else why not: ``source_address_mismatch`` or ``source_table_full``.
 
         ``addr`` None (a frame from a recording, not a socket) is always accepted.
         """
         if addr is None:
-            return True
+            return None
         fixed = self.fixed.get(key)
         if fixed is not None:
-            return fixed.matches(addr)
-        bound = self._bound.get(key)
-        if bound is not None and bound.addr != addr:
+            return None if fixed.matches(addr) else ADDRESS_MISMATCH
+        k = self._key(key)
+        bound = self._bound.get(k)
+        if bound is not None:
+            if bound.addr == addr:
+                bound.last_heard_s = now_s
+                self._bound.move_to_end(k)
+                return None
             if now_s - bound.last_heard_s <= self.rebind_after_s:
-                return False  # the right ids from another address
+                return ADDRESS_MISMATCH  # the right ids from another address
             self.rebinds += 1
-            bound = None
-        if bound is None:
-            self._bound[key] = _Bound(addr, now_s)
-            if len(self._bound) > self.max_entries:
-                self._bound.popitem(last=False)
-        else:
-            bound.last_heard_s = now_s
-            self._bound.move_to_end(key)
-        return True
+            del self._bound[k]
+        elif len(self._bound) >= self.max_entries:
+            stalest_key, stalest = next(iter(self._bound.items()))
+            if now_s - stalest.last_heard_s <= self.rebind_after_s:
+                return TABLE_FULL  # every bound source is alive: the newcomer waits
+            del self._bound[stalest_key]
+        self._bound[k] = _Bound(addr, now_s)
+        return None
 
 
 def parse_source(text: str) -> tuple[SourceKey, FixedAddress | None]:
-    """``"SYS/COMP"`` or ``"SYS/COMP@HOST"`` or ``"SYS/COMP@HOST:PORT"`` (IPv6 in brackets).
-
-    Raises ValueError naming what is wrong.
+    """``"SYS/COMP"`` or ``"SYS/COMP@HOST"`` or ``"SYS/COMP@HOST:PORT"`` (HOST an IP address,
+    IPv6 in brackets). Raises ValueError naming what is wrong.
     """
     ids, sep, where = text.partition("@")
     parts = ids.split("/")
@@ -120,9 +153,10 @@ def parse_source(text: str) -> tuple[SourceKey, FixedAddress | None]:
     elif where.count(":") == 1:
         host, _, port_text = where.partition(":")
         port = _port(text, port_text)
-    if not host:
-        raise ValueError(f"{text!r}: no host after '@'")
-    return key, FixedAddress(host, port)
+    try:
+        return key, FixedAddress(normalized_host(host), port)
+    except ValueError:
+        raise ValueError(f"{text!r}: {host!r} is not an IP address") from None
 
 
 def _port(text: str, port_text: str) -> int:

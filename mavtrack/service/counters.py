@@ -13,6 +13,7 @@ class SourceCounters:
     fused: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
     ignored: Counter[str] = field(default_factory=Counter)
+    last_fused_seq: int = field(default=0, repr=False)  # for SourceTable's choice of room
 
     def reconciles(self) -> bool:
         """received = fused + rejected (all reasons) + ignored (all kinds)."""
@@ -50,8 +51,8 @@ class SourceTable:
     """Per-source counters in bounded room: the first ``max_sources`` heard on their own, the
     rest summed as "other" (so 65,536 forged ids cost one entry, not 65,536).
 
-    A source in "other" that gets a frame fused takes a place of its own: the own entry with
-    the fewest fused frames (then the fewest received) is folded into "other" to make room.
+    A source in "other" that gets a frame fused takes a place of its own: the own entry fused
+    least recently is folded into "other" to make room.
     Every frame stays counted exactly once: ``received = fused + rejected + ignored`` holds for
     every entry and for "other".
     """
@@ -63,6 +64,7 @@ class SourceTable:
         self.keep = keep  # always their own entry (the allowlist)
         self._own: dict[tuple[int, int], SourceCounters] = {}
         self.other = SourceCounters()
+        self._fused_seq = 0
 
     def __getitem__(self, key: tuple[int, int]) -> SourceCounters:
         """A source's own entry (KeyError if it has none: never heard, or in "other")."""
@@ -83,18 +85,23 @@ class SourceTable:
             return own
         return self.other
 
-    def fused_in_other(self, key: tuple[int, int]) -> None:
-        """The frame just counted in "other" (received and fused) was ``key``'s: give it room."""
+    def fused(self, key: tuple[int, int], src: SourceCounters) -> None:
+        """Count a fused frame of ``key`` (counted as received in ``src``). A source in "other"
+        takes the place of the own entry fused least recently (folded into "other"), so that
+        the sources feeding the tracker now are the ones counted on their own."""
+        self._fused_seq += 1
+        src.fused += 1
+        src.last_fused_seq = self._fused_seq
+        if src is not self.other:
+            return
         victims = [k for k in self._own if k not in self.keep]
         if not victims:
             return
-        victim = min(victims, key=lambda k: (self._own[k].fused, self._own[k].received))
-        if self._own[victim].fused > 0:
-            return  # every entry is a source that feeds the tracker: "other" it stays
+        victim = min(victims, key=lambda k: self._own[k].last_fused_seq)
         _fold(self.other, self._own.pop(victim))
         self.other.received -= 1
         self.other.fused -= 1
-        self._own[key] = SourceCounters(received=1, fused=1)
+        self._own[key] = SourceCounters(received=1, fused=1, last_fused_seq=self._fused_seq)
 
     def values(self) -> list[SourceCounters]:
         return [*self._own.values(), self.other]

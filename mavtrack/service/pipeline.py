@@ -47,6 +47,7 @@ class Vehicle:
 
     timeline: OwnshipTimeline
     tracks: TrackTable
+    last_heard_s: float | None = None  # the receiver's clock (None: no clock)
 
     @property
     def ownship(self) -> OwnshipHistory:
@@ -65,7 +66,10 @@ class TrackerPipeline:
             else None
         )
         self.allowed = cfg.sources.ids()
-        self.binding = SourceBinding(cfg.sources.addresses(), cfg.sources.rebind_after_s)
+        # per system: a vehicle speaks through one link; its other components from the same
+        self.binding = SourceBinding(
+            cfg.sources.addresses(), cfg.sources.rebind_after_s, per_system=True
+        )
         own, val = cfg.ownship, cfg.validation
         self.limits = TimelineLimits(
             restart_jump_s=val.restart_jump_s,
@@ -82,7 +86,7 @@ class TrackerPipeline:
         self.estimates_sent = 0
         self.events: list[Event] = []  # drained by the caller, for its log
         self.last_rejection: str | None = None  # the reason for the last frame, if rejected
-        self.last_source_ok = False  # the last frame came from an allowed, bound source
+        self.last_fused = False  # the last frame was fused (its sender is one a link may answer)
         self.last_estimates: list[Estimate] = []
 
     # -- accounting ------------------------------------------------------------------------
@@ -116,27 +120,29 @@ class TrackerPipeline:
     # -- the one entry point -----------------------------------------------------------------
 
     def handle(
-        self, frame: Frame, address: Address | None = None, now_s: float = 0.0
+        self, frame: Frame, address: Address | None = None, now_s: float | None = None
     ) -> list[Message]:
         """Process one decoded frame; return the messages to send (estimates).
 
         ``address`` is where the frame came from (None for a recording) and ``now_s`` the
-        receiver's monotonic clock; both only serve to bind each source to its address.
+        receiver's monotonic clock (None where there is none): they bind each source to its
+        address, make a new ownship timeline wait ``confirm_s`` of real time too, and say
+        which vehicle has been silent long enough to make room for another.
         """
         key = (frame.system_id, frame.component_id)
         src = self.sources.get(key)
         src.received += 1
         self.last_rejection = None
-        self.last_source_ok = False
+        self.last_fused = False
         self.last_estimates = []
         if self.allowed and key not in self.allowed:
             src.ignored["source_not_allowed"] += 1
             return []
-        if not self.binding.check(key, address, now_s):
-            src.rejected["source_address_mismatch"] += 1
-            self.last_rejection = "source_address_mismatch"
+        refused = self.binding.check(key, address, 0.0 if now_s is None else now_s)
+        if refused is not None:
+            src.rejected[refused] += 1
+            self.last_rejection = refused
             return []
-        self.last_source_ok = True
         name = frame.name
         if name == OWNSHIP and key[1] != self.cfg.ownship.component_id:
             src.ignored["ownship_other_component"] += 1  # a gimbal's, a companion's: not ours
@@ -146,17 +152,16 @@ class TrackerPipeline:
             return []
         try:
             if name == OWNSHIP:
-                reason, estimates = self._ownship(key, frame.message)
+                reason, estimates = self._ownship(key, frame.message, now_s)
             else:
-                reason, estimates = self._measurement(key, frame.message)
+                reason, estimates = self._measurement(key, frame.message, now_s)
         except Exception as exc:  # a bug must not take the service down: counted, reported
             reason, estimates = "internal_error", []
             detail = f"{type(exc).__name__}: {exc}"
             self.events.append(Event("internal_error", key, None, math.nan, detail))
         if reason is None:
-            src.fused += 1
-            if src is self.sources.other:
-                self.sources.fused_in_other(key)
+            self.last_fused = True
+            self.sources.fused(key, src)
         else:
             src.rejected[reason] += 1
             self.last_rejection = reason
@@ -175,48 +180,64 @@ class TrackerPipeline:
 
     # -- vehicles ----------------------------------------------------------------------------
 
-    def _vehicle(self, system_id: int, create: bool) -> Vehicle | None:
+    def _vehicle(self, system_id: int, create: bool, now_s: float | None) -> Vehicle | None:
+        """The vehicle, heard now; a new one with ``create`` (None: the table is full)."""
         v = self.vehicles.get(system_id)
         if v is not None:
             self.vehicles.move_to_end(system_id)
+            v.last_heard_s = now_s
             return v
         if not create:
             return None
-        if len(self.vehicles) >= self.cfg.service.max_vehicles:
-            self._evict_vehicle()
+        if len(self.vehicles) >= self.cfg.service.max_vehicles and not self._evict_vehicle(now_s):
+            return None
         own = self.cfg.ownship
         history = OwnshipHistory(own.max_fixes, own.max_gap_s, own.max_extrapolation_s)
-        v = Vehicle(
-            OwnshipTimeline(history, self.limits), TrackTable(self.cfg.track.max_tracks_per_vehicle)
-        )
-        self.vehicles[system_id] = v
+        tracks = TrackTable(self.cfg.track.max_tracks_per_vehicle)
+        v = self.vehicles[system_id] = Vehicle(OwnshipTimeline(history, self.limits), tracks)
+        v.last_heard_s = now_s
         return v
 
-    def _evict_vehicle(self) -> None:
-        """Room for a new vehicle: one with no tracks if any, the least recently heard first."""
-        victim = next((s for s, v in self.vehicles.items() if not len(v.tracks)), None)
+    def _evict_vehicle(self, now_s: float | None) -> bool:
+        """Room for a new vehicle, if one may go: the least recently heard, once silent for
+        ``track.lost_after_s`` (by then every track it had is lost); without a receiver clock,
+        the least recently heard one without tracks. A flood of new system ids cannot push out
+        a vehicle that is still talking."""
+        silence_s = self.cfg.track.lost_after_s
+        if now_s is None:
+            victim = next((s for s, v in self.vehicles.items() if not len(v.tracks)), None)
+        else:
+            victim, oldest = next(iter(self.vehicles.items()))
+            heard = oldest.last_heard_s
+            if heard is not None and now_s - heard <= silence_s:
+                victim = None
         if victim is None:
-            victim = next(iter(self.vehicles))
+            return False
         v = self.vehicles.pop(victim)
         self.lifecycle["vehicles_evicted"] += 1
         self.lifecycle["tracks_evicted"] += len(v.tracks)
         self.events.append(Event("vehicle_evicted", (victim, 0), None, math.nan))
+        return True
 
     # -- ownship ---------------------------------------------------------------------------
 
-    def _ownship(self, key: tuple[int, int], m: Message) -> tuple[str | None, list[Estimate]]:
+    def _ownship(
+        self, key: tuple[int, int], m: Message, now_s: float | None
+    ) -> tuple[str | None, list[Estimate]]:
         lat, lon, alt = m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3  # degE7, degE7, mm
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return "ownship_position_invalid", []
         if self.frame is None:
             self.frame = LocalFrame(lat, lon, alt)  # the first fix ties the frame
-        v = self._vehicle(key[0], create=True)
-        assert v is not None
+        v = self._vehicle(key[0], create=True, now_s=now_s)
+        if v is None:
+            return "vehicle_table_full", []
         ned_mps = np.array([m.vx, m.vy, m.vz], dtype=np.float64) * 0.01  # cm/s
         decision = v.timeline.add(
             int(m.time_boot_ms),
             self.frame.to_enu(lat, lon, alt),
             self.frame.velocity_from_local_ned(lat, lon, ned_mps),
+            now_s,
         )
         if isinstance(decision, Refused):
             return decision.reason, []
@@ -259,12 +280,14 @@ class TrackerPipeline:
 
     # -- measurements ----------------------------------------------------------------------
 
-    def _measurement(self, key: tuple[int, int], m: Message) -> tuple[str | None, list[Estimate]]:
+    def _measurement(
+        self, key: tuple[int, int], m: Message, now_s: float | None
+    ) -> tuple[str | None, list[Estimate]]:
         reason = invalid_measurement(m, self.cfg.validation)
         if reason is not None:
             return reason, []
         time_s = m.time_usec * 1e-6
-        v = self._vehicle(key[0], create=False)
+        v = self._vehicle(key[0], create=False, now_s=now_s)
         newest = v.ownship.last_time_s if v is not None else None
         if v is None or self.frame is None or newest is None:
             return OwnshipRefusal.NO_FIX.value, []

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import signal
 import sys
+import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -76,16 +78,38 @@ class TrackerService:
         self.datagrams = 0
         self.encode_errors: Counter[str] = Counter()  # messages that could not be sent, by type
         self.log = RateLimitedLog(cfg.service.log_interval_s)
-        self._clock_s: Callable[[], float] = (
-            clock_s if clock_s is not None else (lambda: wall_usec() * 1e-6)
-        )
+        self._rebind_s = cfg.sources.rebind_after_s
+        # monotonic: the rate limits, the uptime and the source bindings must not jump with
+        # the wall clock (an NTP step would free every binding at once or freeze them)
+        self._clock_s: Callable[[], float] = clock_s if clock_s is not None else time.monotonic
+        self._peer_fused_s = -math.inf  # when the udpin peer last sent a fused frame
+        self.tlog_errors = 0
         self.started_s = self._clock_s()
 
     def encode(self, message: Message) -> bytes:
         raw = self.codec.encode(message)
-        if self.tlog is not None:
-            self.tlog.write(wall_usec(), raw)
+        self.record(raw)
         return raw
+
+    def record(self, raw: bytes) -> None:
+        """Into the tlog; a write that fails (a full disk) is counted and logged, not raised."""
+        if self.tlog is None:
+            return
+        try:
+            self.tlog.write(wall_usec(), raw)
+        except OSError as exc:
+            self.tlog_errors += 1
+            self.log.log("tlog", f"cannot write the tlog: {exc}", self._clock_s())
+
+    def answer(self, link: UdpLink, address: Address) -> None:
+        """Let a ``udpin`` link answer ``address``, the sender of a fused frame: at once if it
+        is the peer already or the peer has sent nothing fused for ``rebind_after_s``, so
+        that a stranger's frames cannot take the replies from a vehicle that is talking."""
+        now_s = self._clock_s()
+        peer = link.peer
+        if peer is None or peer == address or now_s - self._peer_fused_s > self._rebind_s:
+            link.answer(address)
+            self._peer_fused_s = now_s
 
     def send(self, message: Message, out: UdpLink) -> None:
         """Encode and send one message; one that cannot be encoded is counted, never raised."""
@@ -109,11 +133,10 @@ class TrackerService:
         return result.frames
 
     def process_frame(self, frame: Frame, address: Address | None, out: UdpLink) -> bool:
-        """Run one frame through the pipeline and send what it gives; True if its source is
-        allowed and bound (the one a ``udpin`` link may answer)."""
+        """Run one frame through the pipeline and send what it gives; True if it was fused
+        (its sender is one a ``udpin`` link may answer)."""
         now_s = self._clock_s()
-        if self.tlog is not None:
-            self.tlog.write(wall_usec(), frame.raw)
+        self.record(frame.raw)
         for message in self.pipeline.handle(frame, address, now_s):
             self.send(message, out)
         why = self.pipeline.last_rejection
@@ -122,10 +145,10 @@ class TrackerService:
             self.log.log(why, f"rejected {frame.name} from {src}: {why}", now_s)
         for event in self.pipeline.drain_events():  # one line per kind per interval
             self.log.log(f"event:{event.kind}", f"event {event}", now_s)
-        return self.pipeline.last_source_ok
+        return self.pipeline.last_fused
 
     def process_datagram(self, data: bytes, out: UdpLink, address: Address | None = None) -> bool:
-        """Every frame of one datagram; True if any came from an allowed, bound source."""
+        """Every frame of one datagram; True if any was fused."""
         answered = False
         for frame in self.decode(data):
             answered = self.process_frame(frame, address, out) or answered
@@ -139,6 +162,7 @@ class TrackerService:
             "frames": self.codec.frames_total,
             "decode_rejected": self.codec.rejected_total.nonzero(),
             "encode_errors": dict(sorted(self.encode_errors.items())),
+            "tlog_errors": self.tlog_errors,
             **self.pipeline.counters(),
             "links": {name: vars(link.counters) for name, link in links.items()},
         }
@@ -173,7 +197,7 @@ async def _receive(service: TrackerService, inbound: UdpLink, outbound: UdpLink)
                 await asyncio.sleep(0)  # stay responsive under a flood: heartbeats, signals
         n += 1  # a datagram of junk is work too
         if answered:
-            inbound.answer(address)  # a udpin link replies to the last valid, bound sender
+            service.answer(inbound, address)  # the sender of a fused frame, not a stranger
         if n % YIELD_EVERY == 0:
             await asyncio.sleep(0)
 

@@ -410,9 +410,7 @@ class Station:
         """Why ``key`` at ``addr`` is not (a candidate for) the tracker, or None."""
         if self.trackers and key not in self.trackers:
             return "not_tracker"
-        if not self.binding.check(key, addr, now_s):
-            return "source_address_mismatch"  # the tracker's ids from another address
-        return None
+        return self.binding.check(key, addr, now_s)  # the tracker's ids from another address?
 
     def heartbeat(self) -> bytes:
         """The station's HEARTBEAT (a GCS, no autopilot), encoded with the next sequence."""

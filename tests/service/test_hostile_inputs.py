@@ -33,7 +33,9 @@ def estimates_of(out: list) -> list:
     return [m for m in out if m.get_type() == "MAVTRACK_TRACK_ESTIMATE"]
 
 
-def feed(p: TrackerPipeline, raw: bytes, address: tuple | None = None, now_s: float = 0.0) -> list:
+def feed(
+    p: TrackerPipeline, raw: bytes, address: tuple | None = None, now_s: float | None = None
+) -> list:
     out = []
     for f in frames(raw):
         out += p.handle(f, address, now_s)
@@ -404,3 +406,116 @@ def test_no_estimate_value_leaves_the_wire_types() -> None:
     assert len(out) == 2
     for m in out:
         uav.encode(m)  # raises ValueError if a field does not fit
+
+
+# -- what a hostile review found after the first round ------------------------------------------
+
+
+def test_a_burst_of_forged_fixes_spaced_on_their_own_clock_confirms_nothing() -> None:
+    # three fixes 20, 25 and 30 s ahead in one datagram "hold" 10 s of their own clock, but
+    # not of the receiver's: no new timeline, and the real one goes on
+    p = TrackerPipeline(TrackerConfig())
+    uav = Codec(1, 1)
+    est = []
+    for k in range(0, 40 * 5 + 1):
+        t, now = k / 5, 1000.0 + k / 5
+        est += feed(p, ownship_frame(uav, t), ("127.0.0.1", 40001), now)
+        if k == 50:
+            forged = b"".join(
+                ownship_at(uav, t, time_boot_ms=round((t + ahead) * 1000)) for ahead in (20, 25, 30)
+            )
+            est += feed(p, forged, ("127.0.0.1", 40001), now)
+        if k % 5 == 0:
+            est += feed(p, measurement_frame(uav, t, None), ("127.0.0.1", 40001), now)
+    assert [e.kind for e in p.drain_events() if "timeline" in e.kind or "restart" in e.kind] == []
+    assert len(est) == 41 and {e.status for e in est[1:]} == {TrackStatus.TRACKING}
+
+
+def test_new_system_ids_cannot_push_out_a_vehicle_that_is_talking() -> None:
+    p = TrackerPipeline(TrackerConfig())
+    uav = Codec(1, 1)
+    strangers = [Codec(s, 1) for s in range(100, 140)]
+    est = []
+    for k in range(0, 30 * 5 + 1):
+        t = k / 5
+        est += feed(p, ownship_frame(uav, t), ("127.0.0.1", 40001), now_s=t)
+        for i, c in enumerate(strangers):  # 40 fresh vehicles, each from its own port
+            feed(p, ownship_frame(c, t), ("127.0.0.1", 50000 + i), now_s=t)
+        if k % 5 == 0:
+            est += feed(p, measurement_frame(uav, t, None), ("127.0.0.1", 40001), now_s=t)
+    assert len(est) == 31 and est[-1].update_count == 31
+    assert len(p.vehicles) == TrackerConfig().service.max_vehicles
+    refused = sum(c.rejected["vehicle_table_full"] for c in p.sources.values())
+    assert refused == 25 * 151  # 15 strangers got room, the other 25 never did
+
+
+def test_a_stranger_cannot_flush_the_address_table_or_join_the_vehicle() -> None:
+    p = TrackerPipeline(TrackerConfig())
+    uav, stranger = ("127.0.0.1", 40001), ("127.0.0.1", 40002)
+    codec = Codec(1, 1)
+    for k in range(0, 26):
+        feed(p, ownship_frame(codec, k / 5), uav, now_s=k / 5)
+    heartbeat = dialect.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+    for system_id in range(2, 256):  # 2,032 forged ids, each from its own port: a flood
+        for component_id in range(8):
+            forged = Codec(system_id, component_id).encode(heartbeat)
+            feed(p, forged, ("127.0.0.1", 10000 + system_id * 8 + component_id), now_s=5.1)
+    as_uav = feed(p, measurement_frame(codec, 5.2, None), stranger, now_s=5.2)
+    as_component = feed(p, measurement_frame(Codec(1, 200), 5.2, None), stranger, now_s=5.2)
+    assert as_uav == [] and as_component == []
+    assert p.sources[(1, 1)].rejected["source_address_mismatch"] == 1
+    assert feed(p, measurement_frame(codec, 5.2, None), uav, now_s=5.2) != []  # still the UAV's
+
+
+def test_a_restart_after_38_days_up_is_a_restart_not_a_wrap() -> None:
+    p = TrackerPipeline(TrackerConfig())
+    uav = Codec(1, 1)
+    boot0_ms = 3_300_000_000  # 38.2 days
+    for k in range(0, 50):
+        feed(p, ownship_at(uav, k / 5, time_boot_ms=boot0_ms + k * 200))
+    est = []
+    for k in range(0, 30 * 5):  # it reboots: the boot clock and the sensor's from 0
+        t = k / 5
+        est += feed(p, ownship_at(uav, t, time_boot_ms=k * 200))
+        if k % 5 == 0:
+            est += feed(p, measurement_frame(uav, t, None))
+    assert next(e.kind for e in p.drain_events()) == "sender_restart"
+    assert len(est) == 20 and est[-1].status == TrackStatus.TRACKING  # from 10 s on
+
+
+@pytest.mark.parametrize("late", [4, 5])  # the fix from just before the wrap, or just after
+def test_a_late_fix_across_the_wrap_is_put_in_its_place(late) -> None:
+    p = TrackerPipeline(TrackerConfig())
+    uav = Codec(1, 1)
+    wrap_ms = 2**32
+    stamps = [wrap_ms - 1000 + 200 * k for k in range(10)]  # the wrap between k = 4 and 5
+    order = list(range(10))
+    order[late], order[late + 1] = order[late + 1], order[late]
+    for k in order:
+        feed(p, ownship_at(uav, k / 5, time_boot_ms=stamps[k] % wrap_ms))
+    assert p.sources[(1, 1)].rejected.total() == 0
+    times = p.vehicles[1].ownship.times_s
+    assert list(times) == pytest.approx([s * 1e-3 for s in stamps])
+
+
+def test_configured_addresses_must_be_ip_and_match_in_any_spelling() -> None:
+    with pytest.raises(ConfigError, match="not an IP address"):
+        from_overrides(TrackerConfig, ['sources.allowed=["1/1@localhost"]'])
+    cfg = from_overrides(
+        TrackerConfig, ['sources.allowed=["1/1@0:0:0:0:0:0:0:1", "2/1@127.0.0.1"]']
+    )
+    p = TrackerPipeline(cfg)
+    feed(p, ownship_frame(Codec(1, 1), 0.0), ("::1", 40001, 0, 0), now_s=0.0)
+    feed(p, ownship_frame(Codec(2, 1), 0.0), ("::ffff:127.0.0.1", 40001, 0, 0), now_s=0.0)
+    assert p.sources[(1, 1)].fused == 1 and p.sources[(2, 1)].fused == 1
+
+
+def test_forged_sources_cannot_pin_the_own_counter_places() -> None:
+    p = TrackerPipeline(TrackerConfig())
+    for system_id in range(100, 140):  # 40 forged vehicles, one fused fix each, heard first
+        feed(p, ownship_frame(Codec(system_id, 1), 0.0))
+    fly(p, 0.0, 10.0)  # the real UAV, heard after them, gets a place of its own
+    assert (1, 1) in p.sources and p.sources[(1, 1)].fused == 51 + 11  # every frame of its own
+    totals = p.totals()
+    assert totals["received"] == totals["fused"] + totals["rejected"] + totals["ignored"]
+    assert all(c.reconciles() for c in p.sources.values())

@@ -27,6 +27,7 @@ class FakeIn:
     def __init__(self, datagrams: list[bytes]) -> None:
         self.datagrams = list(datagrams)
         self.answered: list[tuple] = []
+        self.peer: tuple | None = None
 
     async def recv(self) -> tuple[bytes, tuple]:
         if self.datagrams:
@@ -36,6 +37,7 @@ class FakeIn:
 
     def answer(self, addr: tuple) -> bool:
         self.answered.append(addr)
+        self.peer = addr
         return True
 
 
@@ -99,3 +101,39 @@ def test_input_driven_log_lines_are_rate_limited(capsys) -> None:
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) <= 8, lines  # one per kind: event kinds, decode reasons, rejections
     assert service.pipeline.track_count == TrackerConfig().track.max_tracks_per_vehicle
+
+
+def test_a_strangers_fused_frame_does_not_take_the_replies_of_a_talking_vehicle() -> None:
+    now = [0.0]
+    service = TrackerService(TrackerConfig(), clock_s=lambda: now[0])
+    inbound, out = FakeIn([]), FakeOut()
+    uav, stranger = ("127.0.0.1", 40001), ("127.0.0.1", 40002)
+    codec = Codec(1, 1)
+    for k in range(60):
+        now[0] = k / 5
+        if service.process_datagram(ownship_frame(codec, k / 5), out, uav):
+            service.answer(inbound, uav)  # type: ignore[arg-type]
+        # a stranger's own vehicle: its first fix is fused, but the UAV is talking
+        if service.process_datagram(ownship_frame(Codec(77, 1), k / 5), out, stranger):
+            service.answer(inbound, stranger)  # type: ignore[arg-type]
+    assert inbound.answered == [uav] * 60
+    now[0] += 11.0  # the UAV has gone silent for rebind_after_s: the replies may move
+    assert service.process_datagram(ownship_frame(Codec(77, 1), 20.0), out, stranger)
+    service.answer(inbound, stranger)  # type: ignore[arg-type]
+    assert inbound.peer == stranger
+
+
+def test_a_tlog_that_cannot_be_written_is_counted_not_fatal(capsys) -> None:
+    class FullDisk:
+        def write(self, timestamp_usec: int, raw: bytes) -> None:
+            raise OSError(28, "No space left on device")
+
+    service = TrackerService(TrackerConfig(), tlog=FullDisk())  # type: ignore[arg-type]
+    out = FakeOut()
+    codec = Codec(1, 1)
+    for k in range(11):
+        service.process_datagram(ownship_frame(codec, k / 5), out)
+    service.process_datagram(measurement_frame(codec, 2.0, None), out)
+    assert service.tlog_errors == 12 + 2  # 12 frames in, the estimate and its ADS-B twin out
+    assert len(out.sent) == 2
+    assert capsys.readouterr().err.count("cannot write the tlog") == 1
