@@ -5,8 +5,9 @@ initiating (one measurement so far), the tracking ones and the coasting ones. Ag
 looks only at the fronts of the queues, the stalest, and stops at the first one young enough,
 so the work per fix is the number of tracks that change state plus one, whatever the number of
 idle tracks. (The order is that of the measurements' arrival, which is their time order per
-track and very nearly across tracks: a track measured a little out of order across targets
-ages at most that little late.)
+track and very nearly across tracks. A measurement is at most ``max_extrapolation_s`` past the
+newest ownship fix, so a track at the front can hold up the aging of those behind it by about
+that much; one measured with an old time, behind younger ones, ages late by its own lateness.)
 
 Every track ages out, initiating ones included: a track that never got past its first
 measurement is deleted ``lost_after_s`` after it (with no estimate: it has no velocity to
