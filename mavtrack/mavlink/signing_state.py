@@ -29,7 +29,7 @@ import json
 import os
 import stat
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, Final
 
@@ -43,7 +43,9 @@ __all__ = [
     "MAX_STREAMS",
     "SigningStateError",
     "SigningStateStore",
+    "open_store",
     "read_state",
+    "save_and_log",
     "write_state",
 ]
 
@@ -210,3 +212,33 @@ class SigningStateStore:
             self._held = 0
             return f"signing state saved to {self.path} again"
         return None
+
+
+# -- the pair every process uses -----------------------------------------------------------------
+
+
+def open_store(
+    path: str | Path | None, codec: Codec, log_interval_s: float, log: Callable[[str], None]
+) -> SigningStateStore | None:
+    """The store of ``path`` with its streams loaded into ``codec`` (call it before the first
+    datagram is decoded), logging ``signing state PATH: N streams loaded``; None without a path.
+
+    A corrupt file raises :class:`SigningStateError` (a ValueError naming it): the process does
+    not start rather than accept the replays the file was there to refuse.
+    """
+    if path is None:
+        return None
+    store = SigningStateStore(path, log_interval_s)
+    n = store.load_into(codec)
+    log(f"signing state {path}: {n} streams loaded")
+    return store
+
+
+def save_and_log(
+    store: SigningStateStore, codec: Codec, now_s: float, log: Callable[[str], None]
+) -> None:
+    """Save ``codec``'s streams if they changed; a failure is logged (at most one line per
+    ``log_interval_s`` of ``now_s``, a monotonic clock), never raised."""
+    line = store.try_save(codec, now_s)
+    if line is not None:
+        log(line)

@@ -25,7 +25,7 @@ from typing import Any
 from mavtrack.config import TrackerConfig
 from mavtrack.mavlink import Codec, Frame, Message, TlogWriter, dialect
 from mavtrack.mavlink.signing import SigningKey
-from mavtrack.mavlink.signing_state import SigningStateStore
+from mavtrack.mavlink.signing_state import SigningStateStore, open_store, save_and_log
 
 from .binding import Address
 from .clock import wall_usec
@@ -211,25 +211,13 @@ async def _report(service: TrackerService, links: dict[str, UdpLink], interval_s
             link.send(raw)
 
 
-def _load_signing_state(path: Path | None, service: TrackerService) -> SigningStateStore | None:
-    """The state file's streams into the codec, before the first datagram is decoded.
-
-    A corrupt file raises SigningStateError (a ValueError naming it): the service does not
-    start rather than accept the replays the file was there to refuse.
-    """
-    if path is None:
-        return None
-    store = SigningStateStore(path, service.cfg.service.log_interval_s)
-    n = store.load_into(service.codec)
-    print(f"signing state {path}: {n} streams loaded", file=sys.stderr, flush=True)
-    return store
+def _log(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def _save_signing_state(store: SigningStateStore, service: TrackerService) -> None:
     """Save if the streams changed; a failure is logged (rate limited), never raised."""
-    line = store.try_save(service.codec, asyncio.get_running_loop().time())
-    if line is not None:
-        print(line, file=sys.stderr, flush=True)
+    save_and_log(store, service.codec, asyncio.get_running_loop().time(), _log)
 
 
 async def _save_signing_state_every(
@@ -263,7 +251,8 @@ async def run_service(
         inbound = await UdpLink.open(listen, queue_size=cfg.service.queue_size)
         async with inbound, await UdpLink.open(send_to) as outbound:
             service = TrackerService(cfg, tlog, signing_key)
-            store = _load_signing_state(signing_state, service)
+            # before the first datagram is decoded; a corrupt file raises SigningStateError
+            store = open_store(signing_state, service.codec, cfg.service.log_interval_s, _log)
             links = {"in": inbound, "out": outbound}
             host, port = inbound.local_address[:2]
             print(f"listening on udpin:{host}:{port}", file=sys.stderr, flush=True)

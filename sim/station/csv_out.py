@@ -9,7 +9,7 @@ from typing import Final, TextIO
 
 import numpy as np
 
-from .receiver import StationEstimate
+from .estimate import StationEstimate
 
 CSV_COLUMNS: Final = (
     "wall_time_usec",

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -14,7 +13,7 @@ from mavtrack.geodesy import enu_rotation, geodetic_to_enu
 
 from ..scenario import MonteCarloData, sensor_noise
 from ..truth_csv import TruthRecord
-from .receiver import DEG_E7, StationEstimate
+from .estimate import DEG_E7, StationEstimate
 
 
 @dataclass(frozen=True)
@@ -28,72 +27,37 @@ class TargetScore:
     error: str | None = None  # then why
 
 
-def on_truth_times(
-    station_estimates: Iterable[StationEstimate], truth: TruthRecord
-) -> dict[int, tuple[int, int]]:
-    """Per target: (estimates, truth measurement times with one), in target id order."""
-    step_of = _step_of(truth)
-    given: Counter[int] = Counter()
-    steps: dict[int, set[int]] = {}
-    for e in station_estimates:
-        given[e.target_id] += 1
-        k = step_of.get(e.time_usec)
-        if k is not None:
-            steps.setdefault(e.target_id, set()).add(k)
-    return {t: (given[t], len(steps.get(t, ()))) for t in sorted(given)}
-
-
 def score_targets(
     station_estimates: Iterable[StationEstimate],
     truth: TruthRecord,
     target_id: int | None = None,
 ) -> list[TargetScore]:
-    """Score ``target_id``, or every target with an estimate on a truth time, the one with the
-    most such first (ties: the lowest id): the first with a result is the main one.
+    """Score ``target_id``, or every target with an estimate on a truth time in the default
+    order (:func:`score`'s): the first with a result is the main one.
 
     A target whose estimates cannot be scored (whoever sent them) carries its error and does
     not stop the others. Raises ValueError (as :func:`score`) only when there is nothing to
     score at all: no estimates, none on a truth time, nothing of a named ``target_id``, or
     no target that could be scored.
     """
-    estimates = list(station_estimates)
-    by_target: dict[int, list[StationEstimate]] = {}
-    for e in estimates:
-        by_target.setdefault(e.target_id, []).append(e)
-    if target_id is not None:  # none of it: all, for score()'s own message on what is missing
-        mine = by_target.get(target_id) or estimates
-        return [_score_one(mine, truth, target_id, raising=True)]
-    counts = on_truth_times(estimates, truth)
-    order = sorted((t for t, (_, n) in counts.items() if n > 0), key=lambda t: (-counts[t][1], t))
-    if not order:
-        score(estimates, truth)  # raises: no estimates, or none at a truth time
-    scores = [_score_one(by_target[t], truth, t, raising=False) for t in order]
+    by_target = _by_target(station_estimates)
+    step_of = _step_of(truth)
+    on = _on_truth_times(by_target, step_of)
+    if target_id is not None:
+        mine = by_target.get(target_id, [])
+        return [_target_score(mine, on.get(target_id, 0), truth, step_of, target_id)]
+    order = _default_order(on)
+    scoreable = [t for t in order if on[t] > 0]
+    if not scoreable:  # raises: none at a truth time
+        _evaluate(by_target[order[0]], truth, step_of, order[0])
+    scores = [
+        _target_score(by_target[t], on[t], truth, step_of, t, raising=False) for t in scoreable
+    ]
     if all(s.result is None for s in scores):
         errors = "; ".join(f"target {s.target_id}: {s.error}" for s in scores[:3])
         raise ValueError(f"no target could be scored ({errors})")
     main = next(s for s in scores if s.result is not None)
     return [main, *(s for s in scores if s is not main)]
-
-
-def _score_one(
-    mine: list[StationEstimate], truth: TruthRecord, target_id: int, *, raising: bool
-) -> TargetScore:
-    """``mine``: the estimates of ``target_id``."""
-    step_of = _step_of(truth)
-    n_on = len({step_of[e.time_usec] for e in mine if e.time_usec in step_of})
-    try:
-        result = score(mine, truth, target_id)
-    except (ValueError, ArithmeticError) as exc:  # LinAlgError is a ValueError
-        if raising:
-            raise ValueError(str(exc)) from exc
-        return TargetScore(target_id, len(mine), n_on, None, str(exc))
-    return TargetScore(target_id, len(mine), n_on, result)
-
-
-def _step_of(truth: TruthRecord) -> dict[int, int]:
-    """The truth's measurement step of each time, as ``time_usec == round(t * 1e6)``."""
-    times_usec = np.round(truth.times_s * 1e6).astype(np.int64)
-    return {int(u): k for k, u in enumerate(times_usec)}
 
 
 def score(
@@ -107,21 +71,73 @@ def score(
     Estimates are aligned to the truth's measurement times by ``time_usec == round(t * 1e6)``;
     a truth time without an estimate is NaN (it says nothing either way about convergence),
     an estimate off every truth time is left out, and of two estimates for one time the first
-    counts. Raises ValueError when
-    nothing can be scored (no estimates of the target, or none on a truth time).
+    counts. Raises ValueError when nothing can be scored (no estimates of the target, or none
+    on a truth time).
     """
-    estimates = list(station_estimates)
-    if not estimates:
-        raise ValueError("no estimates were received: nothing to score")
+    by_target = _by_target(station_estimates)
+    step_of = _step_of(truth)
     if target_id is None:
-        counts = on_truth_times(estimates, truth)
-        tid = min(counts, key=lambda t: (-counts[t][1], t))
-    else:
-        tid = target_id
-    mine = [e for e in estimates if e.target_id == tid]
+        target_id = _default_order(_on_truth_times(by_target, step_of))[0]
+    return _evaluate(by_target.get(target_id, []), truth, step_of, target_id)
+
+
+def _by_target(station_estimates: Iterable[StationEstimate]) -> dict[int, list[StationEstimate]]:
+    """Each target's estimates, in arrival order; raises ValueError when there are none."""
+    by_target: dict[int, list[StationEstimate]] = {}
+    for e in station_estimates:
+        by_target.setdefault(e.target_id, []).append(e)
+    if not by_target:
+        raise ValueError("no estimates were received: nothing to score")
+    return by_target
+
+
+def _step_of(truth: TruthRecord) -> dict[int, int]:
+    """The truth's measurement step of each time, as ``time_usec == round(t * 1e6)``."""
+    times_usec = np.round(truth.times_s * 1e6).astype(np.int64)
+    return {int(u): k for k, u in enumerate(times_usec)}
+
+
+def _on_truth_times(
+    by_target: dict[int, list[StationEstimate]], step_of: dict[int, int]
+) -> dict[int, int]:
+    """Per target: how many truth measurement times have an estimate of it."""
+    return {
+        t: len({step_of[e.time_usec] for e in mine if e.time_usec in step_of})
+        for t, mine in by_target.items()
+    }
+
+
+def _default_order(on_truth_times: dict[int, int]) -> list[int]:
+    """The targets, the one with the most estimates on truth times first (ties: lowest id)."""
+    return sorted(on_truth_times, key=lambda t: (-on_truth_times[t], t))
+
+
+def _target_score(
+    mine: list[StationEstimate],
+    n_on: int,
+    truth: TruthRecord,
+    step_of: dict[int, int],
+    target_id: int,
+    *,
+    raising: bool = True,
+) -> TargetScore:
+    """``mine``: the estimates of ``target_id`` (``n_on`` of them on truth times); its error
+    raised, or (not ``raising``) carried."""
+    try:
+        result = _evaluate(mine, truth, step_of, target_id)
+    except (ValueError, ArithmeticError) as exc:  # LinAlgError is a ValueError
+        if raising:
+            raise ValueError(str(exc)) from exc
+        return TargetScore(target_id, len(mine), n_on, None, str(exc))
+    return TargetScore(target_id, len(mine), n_on, result)
+
+
+def _evaluate(
+    mine: list[StationEstimate], truth: TruthRecord, step_of: dict[int, int], tid: int
+) -> ScenarioResult:
+    """:func:`score` of ``mine``, the estimates of target ``tid``."""
     if not mine:
         raise ValueError(f"no estimates of target {tid} were received: nothing to score")
-    step_of = _step_of(truth)
     picked: dict[int, StationEstimate] = {}
     for e in mine:
         k = step_of.get(e.time_usec)

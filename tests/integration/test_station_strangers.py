@@ -179,6 +179,59 @@ def test_station_believes_only_the_tracker(
     assert growth_mb < 20.0
 
 
+# -- before the tracker is heard --------------------------------------------------------------
+
+
+async def _strangers_first(trackers: tuple[str, ...]) -> dict[str, Any]:
+    """A stranger talks (with ids of its own and the tracker's) before and after the tracker's
+    one estimate; the station's idle exit is 0.3 s."""
+    listening: asyncio.Future[str] = asyncio.get_running_loop().create_future()
+    task = asyncio.create_task(
+        run_station(
+            "udpin:127.0.0.1:0",
+            idle_exit_s=0.3,
+            trackers=trackers,
+            on_listening=listening.set_result,
+        )
+    )
+    dest = ("127.0.0.1", int((await asyncio.wait_for(listening, TIMEOUT_S)).rsplit(":", 1)[1]))
+    own, as_tracker = Codec(7, 191), Codec(1, 191)
+    with _socket() as stranger, _socket() as tracker:
+        for _ in range(10):  # 1 s of a stranger's heartbeats, more than the idle exit
+            stranger.sendto(own.encode(heartbeat()), dest)
+            stranger.sendto(as_tracker.encode(heartbeat()), dest)
+            await asyncio.sleep(0.1)
+        still_up = not task.done()
+        tracker.sendto(Codec(1, 191).encode(estimate()), dest)
+        t_estimate = time.monotonic()
+        while not task.done() and time.monotonic() - t_estimate < TIMEOUT_S:
+            stranger.sendto(as_tracker.encode(heartbeat()), dest)  # does not keep it up
+            await asyncio.sleep(0.05)
+        outcome: dict[str, Any] = await asyncio.wait_for(task, TIMEOUT_S)
+        up_after_s = time.monotonic() - t_estimate
+        return {
+            "outcome": outcome,
+            "still_up": still_up,
+            "up_after_s": up_after_s,
+            "to_stranger": _inbox(stranger),
+            "to_tracker": _inbox(tracker),
+        }
+
+
+@pytest.mark.parametrize("trackers", [(), ("1/191",)], ids=["first_heard", "configured_ids"])
+def test_strangers_heard_first_are_not_answered_and_start_no_idle_clock(
+    trackers: tuple[str, ...],
+) -> None:
+    r = asyncio.run(_strangers_first(trackers))
+    c = r["outcome"]["counters"]
+    assert r["still_up"]  # a station that heard only strangers waits as one that heard nothing
+    assert 0.3 <= r["up_after_s"] < 3.0  # the tracker's estimate started the clock
+    assert r["to_stranger"] == 0 and r["to_tracker"] >= 1 and c["heartbeats_sent"] >= 1
+    assert c["link"]["peer_changes"] == 0 and c["link"]["send_without_peer"] == 0
+    assert c["estimates"] == 1 and c["tracker"]["sources"] == ["1/191"]
+    assert c["messages"]["HEARTBEAT"] >= 20 and c["refused_estimates"] == {}
+
+
 # -- the options: --tracker and --target ---------------------------------------------------------
 
 
@@ -259,7 +312,7 @@ def test_a_bad_tracker_option_is_our_failure(capsys: pytest.CaptureFixture[str])
     assert main("udpin:127.0.0.1:0", trackers=["1-191"]) == 1
     assert main("udpin:127.0.0.1:0", target_id=-1) == 1
     err = capsys.readouterr().err
-    assert "the host must be an IP address" in err and "expected SYSTEM/COMPONENT" in err
+    assert "'localhost' is not an IP address" in err and "expected SYSTEM/COMPONENT" in err
     assert "target_id must be a uint32" in err
     args = build_parser().parse_args(
         ["station", "--tracker", "1/191", "--tracker", "2/191@[::1]:5", "--target", "3"]

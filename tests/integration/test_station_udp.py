@@ -68,13 +68,16 @@ async def _exchange(tmp_path: Path) -> dict[str, Any]:
         def send(*frames: bytes) -> None:
             tracker.send(b"".join(frames))
 
-        hb = codec.encode(heartbeat())
-        send(hb)
-        good.append(hb)
+        first = codec.encode(estimate(time_usec=1_000_000))
+        send(first)  # a valid estimate: the station answers its sender from now on
+        good.append(first)
         reply = await asyncio.wait_for(_station_heartbeat(tracker), TIMEOUT_S)
-        for k in range(1, 4):
-            est = codec.encode(estimate(time_usec=k * 1_000_000))
-            traffic = codec.encode(adsb())  # the same estimate as ADS-B traffic
+        hb, traffic = codec.encode(heartbeat()), codec.encode(adsb())  # the estimate as ADS-B
+        send(hb)
+        send(traffic)
+        good += [hb, traffic]
+        for k in (2, 3):
+            est, traffic = codec.encode(estimate(time_usec=k * 1_000_000)), codec.encode(adsb())
             send(est)
             send(traffic)
             good += [est, traffic]
@@ -302,14 +305,15 @@ def test_main_exits_1_when_scoring_fails(tmp_path: Path, scenario2: ScenarioConf
     write_truth_csv(tmp_path / "truth.csv", truth_record(scenario2))
     options = {"truth_path": str(tmp_path / "truth.csv"), "idle_exit_s": 0.3}
     proc, port = _start("udpin:127.0.0.1:0", json.dumps(options))
-    _send_and_hear(port, Codec(1, 191).encode(heartbeat()))  # no estimate at all
+    codec = Codec(1, 191)  # an estimate off every truth time: the tracker, but nothing to score
+    _send_and_hear(port, codec.encode(heartbeat()), codec.encode(estimate(time_usec=1_500_000)))
     out, err = proc.communicate(timeout=TIMEOUT_S)
     assert proc.returncode == 1
-    assert "scoring failed: no estimates were received" in err
+    assert "scoring failed: none of the 1 estimates of target 1" in err
     assert "no datagram for 0.3 s, exiting" in err
     final = json.loads(out.strip().splitlines()[-1])
     assert final == {"process": "station", "counters": final["counters"]}
-    assert final["counters"]["messages"] == {"HEARTBEAT": 1}
+    assert final["counters"]["messages"] == {"HEARTBEAT": 1, "MAVTRACK_TRACK_ESTIMATE": 1}
 
 
 def test_main_exits_1_on_a_bad_connection_string(capsys: pytest.CaptureFixture[str]) -> None:

@@ -10,7 +10,7 @@ import pytest
 
 from mavtrack.config import ScenarioConfig
 from mavtrack.mavlink import Codec, Message
-from mavtrack.service.binding import FixedAddress
+from mavtrack.service.binding import FixedAddress, SourceBinding
 from sim.station import (
     MAX_GAPS_PER_TARGET,
     MAX_SOURCES,
@@ -20,7 +20,14 @@ from sim.station import (
     score_targets,
 )
 from sim.truth_csv import TruthRecord
-from tests.sim.test_station import WALL_USEC, estimate, heartbeat, truth_estimates, truth_record
+from tests.sim.test_station import (
+    WALL_USEC,
+    adsb,
+    estimate,
+    heartbeat,
+    truth_estimates,
+    truth_record,
+)
 
 TRACKER = ("127.0.0.1", 40000)  # where the tracker's datagrams come from
 STRANGER = ("127.0.0.1", 40001)  # another socket on the same host
@@ -65,15 +72,62 @@ def test_estimates_from_another_source_are_refused(record2: TruthRecord) -> None
 def test_the_trackers_ids_from_another_address_are_refused(record2: TruthRecord) -> None:
     wire = Wire(Station())
     tracker, forger = Codec(1, 191), Codec(1, 191)  # the stranger writes the tracker's ids
-    wire.send(tracker, TRACKER, heartbeat())  # heard first at TRACKER: bound there
-    wire.send(forger, STRANGER, estimate(time_usec=1_000_000, lat=-350000000), heartbeat())
-    wire.send(tracker, TRACKER, estimate(time_usec=1_000_000))
+    wire.send(tracker, TRACKER, estimate(time_usec=1_000_000))  # its first valid estimate: bound
+    wire.send(forger, STRANGER, estimate(time_usec=2_000_000, lat=-350000000), heartbeat())
+    wire.send(tracker, TRACKER, estimate(time_usec=2_000_000), heartbeat())
     c = wire.station.counters()
     assert c["refused_estimates"] == {"source_address_mismatch": 1}
-    assert c["estimates"] == 1 and c["duplicates"] == 0
-    assert wire.station.estimates[0].lat_deg_e7 == -353632610  # the tracker's, not the forgery
-    assert wire.from_tracker == [1, 0, 0, 1]  # the stranger's heartbeat is not answered
-    assert wire.station.binding.address_of((1, 191)) == TRACKER
+    assert c["estimates"] == 2 and c["duplicates"] == 0
+    assert wire.station.estimates[1].lat_deg_e7 == -353632610  # the tracker's, not the forgery
+    assert wire.from_tracker == [1, 0, 0, 1, 1]  # the stranger's heartbeat is not answered
+    assert wire.station.trust.binding.address_of((1, 191)) == TRACKER
+
+
+def test_before_a_valid_estimate_no_frame_is_the_trackers() -> None:
+    """Without --tracker: a stranger's HEARTBEAT (or the tracker's own, or an invalid estimate)
+    heard first neither chooses the tracker nor binds an address nor may be answered."""
+    wire = Wire(Station())
+    stranger, tracker = Codec(7, 191), Codec(1, 191)
+    wire.send(stranger, STRANGER, heartbeat(), adsb())
+    wire.send(tracker, TRACKER, heartbeat(), estimate(lat=910_000_000))  # invalid
+    chosen_before = wire.station.counters()["tracker"]["sources"]
+    wire.send(tracker, TRACKER, estimate(), heartbeat())  # chosen and bound: answered
+    wire.send(stranger, STRANGER, heartbeat())
+    wire.send(tracker, STRANGER, heartbeat())  # the tracker's ids from another address
+    assert wire.from_tracker == [0, 0, 0, 0, 1, 1, 0, 0]
+    c = wire.station.counters()
+    assert chosen_before == [] and c["tracker"]["sources"] == ["1/191"] and c["estimates"] == 1
+    assert c["invalid_estimates"] == {"position_out_of_range": 1}
+    assert len(wire.station.trust.binding) == 1  # the tracker's address, no stranger's
+
+
+def test_a_strangers_heartbeat_with_a_configured_trackers_ids_binds_nothing() -> None:
+    """--tracker 1/191 (no address): a stranger who speaks first as 1/191, and keeps repeating
+    its HEARTBEAT, does not lock the real tracker's estimates out; nor does an invalid
+    estimate bind."""
+    wire = Wire(Station(trackers={(1, 191): None}))
+    forger, tracker = Codec(1, 191), Codec(1, 191)
+    wire.send(forger, STRANGER, heartbeat(), estimate(lat=910_000_000))
+    for k in range(1, 4):
+        wire.send(tracker, TRACKER, estimate(time_usec=k * 1_000_000))
+        wire.send(forger, STRANGER, heartbeat())  # every 10 ms: far less than rebind_after_s
+    wire.send(forger, STRANGER, estimate(time_usec=9_000_000, lat=910_000_000))
+    c = wire.station.counters()
+    assert c["estimates"] == 3 and c["refused_estimates"] == {"source_address_mismatch": 1}
+    assert c["invalid_estimates"] == {"position_out_of_range": 1}
+    assert wire.from_tracker == [0, 0, 1, 0, 1, 0, 1, 0, 0]
+    assert wire.station.trust.binding.address_of((1, 191)) == TRACKER
+
+
+def test_a_full_address_table_is_counted_under_its_own_name() -> None:
+    station = Station(trackers={(1, 191): None, (2, 191): None})
+    station.trust.binding = SourceBinding(max_entries=1)  # room for one tracker's address
+    wire = Wire(station)
+    wire.send(Codec(1, 191), TRACKER, estimate())
+    wire.send(Codec(2, 191), STRANGER, estimate(target_id=2))  # the first is alive: no room
+    c = station.counters()
+    assert c["refused_estimates"] == {"source_table_full": 1} and c["estimates"] == 1
+    assert wire.from_tracker == [1, 0]
 
 
 def test_forged_estimates_sent_ahead_do_not_make_the_real_ones_duplicates(
@@ -176,19 +230,44 @@ def test_a_target_that_cannot_be_scored_is_reported(
     for tid in (1, 2):
         for m in truth_estimates(record2, target_id=tid)[: 50 * tid]:
             station.receive(codec.encode(m), WALL_USEC)
-    real_score = scoring.score
+    real_evaluate = scoring._evaluate
 
-    def failing(estimates, truth, target_id=None):  # type: ignore[no-untyped-def]
+    def failing(mine, truth, step_of, target_id):  # type: ignore[no-untyped-def]
         if target_id == 2:
             raise ValueError("singular")
-        return real_score(estimates, truth, target_id)
+        return real_evaluate(mine, truth, step_of, target_id)
 
-    monkeypatch.setattr(scoring, "score", failing)
+    monkeypatch.setattr(scoring, "_evaluate", failing)
     main, other = score_targets(station.estimates, record2)
     assert main.target_id == 1 and main.result is not None  # target 2 has more, but failed
     assert (other.target_id, other.result, other.error) == (2, None, "singular")
     with pytest.raises(ValueError, match="singular"):
         score_targets(station.estimates, record2, target_id=2)  # named: our failure
+
+
+def test_the_truth_is_indexed_once_per_scoring(
+    record2: TruthRecord, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sim.station.scoring as scoring
+
+    station = Station()
+    codec = Codec(1, 191)
+    for tid in (1, 2, 3):
+        for m in truth_estimates(record2, target_id=tid)[: 10 * tid]:
+            station.receive(codec.encode(m), WALL_USEC)
+    real_step_of = scoring._step_of
+    calls: list[int] = []
+
+    def counted(truth: TruthRecord) -> dict[int, int]:
+        calls.append(1)
+        return real_step_of(truth)
+
+    monkeypatch.setattr(scoring, "_step_of", counted)
+    scores = score_targets(station.estimates, record2)
+    assert [s.target_id for s in scores] == [3, 2, 1] and len(calls) == 1
+    score(station.estimates, record2)
+    score(station.estimates, record2, target_id=1)
+    assert len(calls) == 3
 
 
 def test_nothing_scoreable_is_an_error(record2: TruthRecord) -> None:
