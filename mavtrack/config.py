@@ -454,7 +454,7 @@ class ServiceConfig(_Model):
         default=0xA7C000, ge=0, le=0xFFFFFF - 0xFFFF, description="ADSB_VEHICLE address + target id"
     )
     max_vehicles: int = Field(
-        default=16, ge=1, le=256, description="beyond, the least recently heard is evicted"
+        default=16, ge=1, le=256, description="beyond, one silent for lost_after_s makes room"
     )
     # Each source counted on its own in the counters (the rest summed as "other"): 32 x the
     # reasons is a line of a few kB, while one vehicle has a handful of components.

@@ -17,9 +17,9 @@ bounded acceleration can move a path from the trapezoid of its end velocities).
 ``time_boot_ms`` is a uint32 of milliseconds and wraps after 49.7 days: a fix is unwrapped into
 the wrap (before, at or after the timeline's) that puts it in line, so the clock goes on across
 the wrap and a late fix from before it stays where it was. A fix in line with no wrap is out of
-line: one far behind is a restart's candidate, on its own clock from zero. (A link silent across
-the very moment of the wrap for longer than ``max_step_ahead_s`` is therefore taken for a
-restart.)
+line: one far behind is a restart's candidate, on its own clock from zero, unless across the
+wrap it would be less than an hour ahead (a link silent across the wrap: a candidate on the
+next wrap; a restart in the last hour before 49.7 days up is taken for that).
 
 Pure: no clock, no I/O; the caller converts geodetic fixes to the tracker's frame.
 """
@@ -37,6 +37,10 @@ import numpy as np
 from .ownship import FixRejection, OwnshipFix, OwnshipHistory
 
 WRAP_S: Final = (1 << 32) * 1e-3  # time_boot_ms is a uint32 of milliseconds
+# A fix behind the timeline that would be up to this far ahead of it across the wrap is taken
+# for the wrap after a silent link, not for a restart: a restart in the last hour of 49.7 days
+# up is far rarer than an outage across the wrap.
+WRAP_OUTAGE_S: Final = 3600.0
 
 
 class TimelineRefusal(StrEnum):
@@ -117,10 +121,6 @@ class OwnshipTimeline:
         self._epoch = 0  # wraps of time_boot_ms on the believed timeline
         self._candidate: _Candidate | None = None
 
-    @property
-    def candidate_len(self) -> int:
-        return 0 if self._candidate is None else len(self._candidate.fixes)
-
     def add(
         self,
         raw_ms: int,
@@ -157,7 +157,11 @@ class OwnshipTimeline:
         in_line = last - lim.restart_jump_s <= time_s <= last + lim.max_step_ahead_s
         if in_line and not self._off_neighbours(fix):
             return self._believe(fix, epoch)
-        if time_s < last - lim.restart_jump_s:  # a boot clock that started again: its own zero
+        wrapped_s = raw_ms * 1e-3 + (epoch + 1) * WRAP_S
+        if time_s < last - lim.restart_jump_s and last < wrapped_s <= last + WRAP_OUTAGE_S:
+            time_s, epoch = wrapped_s, epoch + 1  # across the wrap, after a silent link
+            fix = OwnshipFix(time_s, position_enu_m, velocity_enu_mps)
+        elif time_s < last - lim.restart_jump_s:  # a boot clock that started again: from zero
             epoch = 0
             fix = OwnshipFix(raw_ms * 1e-3, position_enu_m, velocity_enu_mps)
         fixes: deque[OwnshipFix] = deque([fix], maxlen=self.history.max_fixes)

@@ -4,9 +4,10 @@ A MAVLink source is named by its (system id, component id), which anyone can wri
 frame. The address a source's frames come from is harder to copy: a stranger on another port
 or host must also spoof UDP source addresses. So a source is bound to the address it was first
 heard from (or to one configured for it), and frames with its ids from any other address are
-refused under their own reason. With ``per_system`` the binding is of the whole system (every
-component of a vehicle speaks through its one link: a radio, a router), so that a stranger
-cannot feed a vehicle's tracks as a component of its own.
+refused under their own reason. With ``per_system`` each system is also bound to a host (every
+component of a vehicle speaks from the vehicle's computer or its link's router, on ports of
+their own), so that a stranger on another host cannot feed a vehicle's tracks as a component
+of its own.
 
 A real sender may come back from another port (its router or its process restarted). A
 source silent at its bound address for ``rebind_after_s`` (on the receiver's monotonic
@@ -90,47 +91,69 @@ class SourceBinding:
         self.max_entries = max_entries
         self.per_system = per_system
         self._bound: OrderedDict[SourceKey, _Bound] = OrderedDict()  # least recently heard first
+        self._hosts: OrderedDict[int, _Bound] = OrderedDict()  # per_system: each system's host
         self.rebinds = 0  # a source that moved to a new address after its silence
 
     def __len__(self) -> int:
         return len(self._bound)
 
-    def _key(self, key: SourceKey) -> SourceKey:
-        return (key[0], 0) if self.per_system else key
-
     def address_of(self, key: SourceKey) -> Address | None:
-        bound = self._bound.get(self._key(key))
+        bound = self._bound.get(key)
         return bound.addr if bound is not None else None
 
     def check(self, key: SourceKey, addr: Address | None, now_s: float) -> str | None:
         """None if ``addr`` is (now) the address of ``key`` (binding a source heard first),
         else why not: ``source_address_mismatch`` or ``source_table_full``.
 
+        With ``per_system`` the source's host must also be its system's (the host first heard
+        for it, or the host of a configured address of one of its components): a vehicle's
+        components may speak from ports of their own, not from another host.
         ``addr`` None (a frame from a recording, not a socket) is always accepted.
         """
         if addr is None:
             return None
         fixed = self.fixed.get(key)
+        if fixed is not None and not fixed.matches(addr):
+            return ADDRESS_MISMATCH
+        if self.per_system:
+            host = (_host(addr),)
+            if fixed is not None:  # a configured address speaks for its system's host
+                self._hosts.pop(key[0], None)
+            why = self._bind(self._hosts, key[0], host, now_s)
+            if why is not None:
+                return why
         if fixed is not None:
-            return None if fixed.matches(addr) else ADDRESS_MISMATCH
-        k = self._key(key)
-        bound = self._bound.get(k)
+            return None
+        return self._bind(self._bound, key, addr, now_s)
+
+    def _bind(
+        self, table: OrderedDict[Any, _Bound], key: Any, addr: Address, now_s: float
+    ) -> str | None:
+        """Bind ``key`` to ``addr`` in ``table`` (least recently heard first), or say why not."""
+        bound = table.get(key)
         if bound is not None:
             if bound.addr == addr:
                 bound.last_heard_s = now_s
-                self._bound.move_to_end(k)
+                table.move_to_end(key)
                 return None
             if now_s - bound.last_heard_s <= self.rebind_after_s:
                 return ADDRESS_MISMATCH  # the right ids from another address
             self.rebinds += 1
-            del self._bound[k]
-        elif len(self._bound) >= self.max_entries:
-            stalest_key, stalest = next(iter(self._bound.items()))
+            del table[key]
+        elif len(table) >= self.max_entries:
+            stalest_key, stalest = next(iter(table.items()))
             if now_s - stalest.last_heard_s <= self.rebind_after_s:
                 return TABLE_FULL  # every bound source is alive: the newcomer waits
-            del self._bound[stalest_key]
-        self._bound[k] = _Bound(addr, now_s)
+            del table[stalest_key]
+        table[key] = _Bound(addr, now_s)
         return None
+
+
+def _host(addr: Address) -> str:
+    try:
+        return normalized_host(str(addr[0]))
+    except ValueError:
+        return str(addr[0])
 
 
 def parse_source(text: str) -> tuple[SourceKey, FixedAddress | None]:
@@ -148,8 +171,10 @@ def parse_source(text: str) -> tuple[SourceKey, FixedAddress | None]:
         return key, None
     host, port = where, None
     if where.startswith("["):  # [::1]:14550
-        host, _, rest = where[1:].partition("]")
-        port = _port(text, rest[1:]) if rest.startswith(":") else None
+        host, closed, rest = where[1:].partition("]")
+        if not closed or (rest and not rest.startswith(":")):
+            raise ValueError(f"{text!r}: expected @[IPV6] or @[IPV6]:PORT")
+        port = _port(text, rest[1:]) if rest else None
     elif where.count(":") == 1:
         host, _, port_text = where.partition(":")
         port = _port(text, port_text)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import math
 import signal
 import sys
 import time
@@ -78,11 +77,9 @@ class TrackerService:
         self.datagrams = 0
         self.encode_errors: Counter[str] = Counter()  # messages that could not be sent, by type
         self.log = RateLimitedLog(cfg.service.log_interval_s)
-        self._rebind_s = cfg.sources.rebind_after_s
         # monotonic: the rate limits, the uptime and the source bindings must not jump with
         # the wall clock (an NTP step would free every binding at once or freeze them)
         self._clock_s: Callable[[], float] = clock_s if clock_s is not None else time.monotonic
-        self._peer_fused_s = -math.inf  # when the udpin peer last sent a fused frame
         self.tlog_errors = 0
         self.started_s = self._clock_s()
 
@@ -102,14 +99,10 @@ class TrackerService:
             self.log.log("tlog", f"cannot write the tlog: {exc}", self._clock_s())
 
     def answer(self, link: UdpLink, address: Address) -> None:
-        """Let a ``udpin`` link answer ``address``, the sender of a fused frame: at once if it
-        is the peer already or the peer has sent nothing fused for ``rebind_after_s``, so
-        that a stranger's frames cannot take the replies from a vehicle that is talking."""
-        now_s = self._clock_s()
-        peer = link.peer
-        if peer is None or peer == address or now_s - self._peer_fused_s > self._rebind_s:
-            link.answer(address)
-            self._peer_fused_s = now_s
+        """Let a ``udpin`` link answer ``address``, the sender of a fused frame: the last one
+        the tracker believed (a stranger's junk, or any frame it did not fuse, never moves it;
+        what only signing protects against: a stranger's own vehicle, fused, does)."""
+        link.answer(address)
 
     def send(self, message: Message, out: UdpLink) -> None:
         """Encode and send one message; one that cannot be encoded is counted, never raised."""
@@ -293,7 +286,10 @@ async def run_service(
             return service.counters(links)
     finally:
         if tlog is not None:
-            tlog.close()
+            try:
+                tlog.close()
+            except OSError as exc:  # what the full disk kept: reported, the counters still go
+                print(f"cannot close the tlog: {exc}", file=sys.stderr, flush=True)
 
 
 def main(

@@ -9,7 +9,8 @@ address: the configured one, or the one its first valid estimate came from, held
 A frame is the tracker's when its source is a tracker's and it comes from that source's
 address; only such a frame may have the station answer its sender or keep it from its idle
 exit. Nothing else chooses the tracker or binds an address: until a valid estimate has, no
-frame is the tracker's (a stranger's HEARTBEAT, even with the tracker's ids, is only counted).
+frame is the tracker's (a stranger's HEARTBEAT, even with the tracker's ids, is only counted),
+except from a configured address, which is trusted from the start.
 
 What only signing protects against: a stranger who sends a valid estimate before the tracker
 does (without ``--tracker``: with any ids; with ``--tracker SYS/COMP``: with those) is taken

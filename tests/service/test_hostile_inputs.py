@@ -451,7 +451,7 @@ def test_new_system_ids_cannot_push_out_a_vehicle_that_is_talking() -> None:
 
 def test_a_stranger_cannot_flush_the_address_table_or_join_the_vehicle() -> None:
     p = TrackerPipeline(TrackerConfig())
-    uav, stranger = ("127.0.0.1", 40001), ("127.0.0.1", 40002)
+    uav, stranger = ("127.0.0.1", 40001), ("10.6.6.6", 40002)  # another host
     codec = Codec(1, 1)
     for k in range(0, 26):
         feed(p, ownship_frame(codec, k / 5), uav, now_s=k / 5)
@@ -519,3 +519,52 @@ def test_forged_sources_cannot_pin_the_own_counter_places() -> None:
     totals = p.totals()
     assert totals["received"] == totals["fused"] + totals["rejected"] + totals["ignored"]
     assert all(c.reconciles() for c in p.sources.values())
+
+
+def test_a_vehicles_components_may_speak_from_ports_of_their_own_not_other_hosts() -> None:
+    p = TrackerPipeline(TrackerConfig())
+    autopilot, sensor = Codec(1, 1), Codec(1, 154)
+    est = []
+    for k in range(0, 51):
+        t = k / 5
+        feed(p, ownship_frame(autopilot, t), ("10.0.0.2", 5000), now_s=t)
+        if k % 5 == 0:
+            est += feed(p, measurement_frame(sensor, t, None), ("10.0.0.2", 6000), now_s=t)
+            feed(p, measurement_frame(Codec(1, 200), t, None, target_id=9), ("10.6.6.6", 7000), t)
+    assert len(est) == 11
+    assert p.sources[(1, 200)].rejected["source_address_mismatch"] == 11
+
+
+def test_a_configured_address_binds_its_systems_host() -> None:
+    cfg = from_overrides(TrackerConfig, ['sources.allowed=["1/1@10.0.0.2", "1/154"]'])
+    p = TrackerPipeline(cfg)
+    feed(p, ownship_frame(Codec(1, 1), 0.0), ("10.0.0.2", 5000), now_s=0.0)
+    assert feed(p, measurement_frame(Codec(1, 154), 0.1, None), ("10.6.6.6", 7000), 0.1) == []
+    assert feed(p, measurement_frame(Codec(1, 154), 0.1, None), ("10.0.0.2", 6000), 0.1) != []
+    assert p.sources[(1, 154)].rejected["source_address_mismatch"] == 1
+
+
+@pytest.mark.parametrize("text", ["1/1@[::1]junk", "1/1@[::1", "1/1@[::1]:0"])
+def test_malformed_bracketed_addresses_are_refused(text) -> None:
+    with pytest.raises(ConfigError, match=r"sources\.allowed"):
+        from_overrides(TrackerConfig, [f'sources.allowed=["{text}"]'])
+
+
+def test_a_link_silent_across_the_wrap_is_not_a_restart() -> None:
+    p = TrackerPipeline(TrackerConfig())
+    uav = Codec(1, 1)
+    wrap_s = 2**32 / 1000.0
+    est = []
+    for k in range(0, 120 * 5 + 1):  # silent from 10 s before the wrap to 20 s after it
+        t = k / 5
+        boot_s = wrap_s - 60.0 + t
+        if wrap_s - 10.0 <= boot_s <= wrap_s + 20.0:
+            continue
+        est += feed(p, ownship_at(uav, t, time_boot_ms=round(boot_s * 1000) % 2**32))
+        if k % 5 == 0:
+            m = frames(measurement_frame(uav, t, np.random.default_rng(k)))[0].message
+            m.time_usec = round(boot_s * 1e6)
+            est += feed(p, uav.encode(m))
+    kinds = [e.kind for e in p.drain_events()]
+    assert "sender_restart" not in kinds and "ownship_new_timeline" in kinds
+    assert est[-1].time_usec == round((wrap_s + 60.0) * 1e6) and len(est) > 80

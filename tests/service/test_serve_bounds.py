@@ -103,24 +103,22 @@ def test_input_driven_log_lines_are_rate_limited(capsys) -> None:
     assert service.pipeline.track_count == TrackerConfig().track.max_tracks_per_vehicle
 
 
-def test_a_strangers_fused_frame_does_not_take_the_replies_of_a_talking_vehicle() -> None:
-    now = [0.0]
-    service = TrackerService(TrackerConfig(), clock_s=lambda: now[0])
-    inbound, out = FakeIn([]), FakeOut()
+def test_only_the_sender_of_a_fused_frame_takes_the_replies() -> None:
+    service = TrackerService(TrackerConfig())
+    out = FakeOut()
     uav, stranger = ("127.0.0.1", 40001), ("127.0.0.1", 40002)
     codec = Codec(1, 1)
-    for k in range(60):
-        now[0] = k / 5
-        if service.process_datagram(ownship_frame(codec, k / 5), out, uav):
-            service.answer(inbound, uav)  # type: ignore[arg-type]
-        # a stranger's own vehicle: its first fix is fused, but the UAV is talking
-        if service.process_datagram(ownship_frame(Codec(77, 1), k / 5), out, stranger):
-            service.answer(inbound, stranger)  # type: ignore[arg-type]
-    assert inbound.answered == [uav] * 60
-    now[0] += 11.0  # the UAV has gone silent for rebind_after_s: the replies may move
-    assert service.process_datagram(ownship_frame(Codec(77, 1), 20.0), out, stranger)
-    service.answer(inbound, stranger)  # type: ignore[arg-type]
-    assert inbound.peer == stranger
+    inbound = FakeIn([])
+    sent = [
+        (ownship_frame(codec, 0.0), uav),
+        (b"\xfd\x09junk" + bytes(20), stranger),  # junk
+        (ownship_frame(codec, 0.2), stranger),  # the UAV's ids from another port: refused
+        (ownship_frame(Codec(1, 154), 0.2), uav),  # a valid frame, not fused (a gimbal's)
+    ]
+    for raw, address in sent:
+        if service.process_datagram(raw, out, address):
+            service.answer(inbound, address)  # type: ignore[arg-type]
+    assert inbound.answered == [uav]
 
 
 def test_a_tlog_that_cannot_be_written_is_counted_not_fatal(capsys) -> None:
