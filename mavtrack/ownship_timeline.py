@@ -166,7 +166,10 @@ class OwnshipTimeline:
             fix = OwnshipFix(raw_ms * 1e-3, position_enu_m, velocity_enu_mps)
         fixes: deque[OwnshipFix] = deque([fix], maxlen=self.history.max_fixes)
         self._candidate = _Candidate(fix, received_s, epoch, fixes)
-        return self._confirm(last, received_s)
+        decision = self._confirm(last, received_s)
+        if in_line and isinstance(decision, Refused):  # in time, but not where it could be
+            return Refused(TimelineRefusal.IMPLAUSIBLE.value)
+        return decision
 
     def clear(self) -> None:
         self.history.clear()

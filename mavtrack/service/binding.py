@@ -116,7 +116,7 @@ class SourceBinding:
         if fixed is not None and not fixed.matches(addr):
             return ADDRESS_MISMATCH
         if self.per_system:
-            host = (_host(addr),)
+            host = (addr[0],)  # as the socket spells it: one peer, one spelling (no parsing)
             if fixed is not None:  # a configured address speaks for its system's host
                 self._hosts.pop(key[0], None)
             why = self._bind(self._hosts, key[0], host, now_s)
@@ -147,13 +147,6 @@ class SourceBinding:
             del table[stalest_key]
         table[key] = _Bound(addr, now_s)
         return None
-
-
-def _host(addr: Address) -> str:
-    try:
-        return normalized_host(str(addr[0]))
-    except ValueError:
-        return str(addr[0])
 
 
 def parse_source(text: str) -> tuple[SourceKey, FixedAddress | None]:
