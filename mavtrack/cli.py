@@ -14,8 +14,8 @@ from .mavlink.signing import SigningKey, load_key
 
 
 def _scenario(args: argparse.Namespace) -> int:
-    from .evaluation.montecarlo import run_scenario
     from .evaluation.report import format_table, to_json
+    from .scenario_runs import run_scenario
 
     cfg = load_scenario(args.file, args.set)
     result = run_scenario(cfg, args.runs, args.seed)
@@ -32,7 +32,8 @@ def _scenario(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .evaluation.compare import compare, comparison_json, format_comparison
+    from .evaluation.compare import comparison_json, format_comparison
+    from .scenario_runs import compare
 
     if args.sweep is not None:
         return _sweep(args)
@@ -52,8 +53,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .evaluation.compare import compare
     from .evaluation.sweep import format_sweep, label, parse_sweep, sweep_json
+    from .scenario_runs import compare
 
     sweep = parse_sweep(args.sweep)  # a ValueError says what is wrong with it
     reports: list[dict[str, object]] = []

@@ -12,11 +12,11 @@ import math
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Final, Literal, TypeVar
+from typing import Any, Final, Literal, TypeVar, cast
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .filter import FilterParams, ImmParams
+from .filter import Estimator, FilterParams, Imm, ImmParams, PaperFilter, Vsimm
 from .service.binding import FixedAddress, parse_source
 
 
@@ -35,6 +35,10 @@ MAX_ACCELERATION_MPS2: Final = 1000.0  # 100 g: no airframe; plant noise and man
 MAX_SPEED_MPS: Final = 10_000.0  # faster than orbital speed (7.8 km/s)
 MAX_DISTANCE_M: Final = 10_000_000.0  # a quarter of the Earth's circumference
 MAX_DURATION_S: Final = 86_400.0 * 365  # a year of any interval or time span
+
+# the estimators' defaults, written once in mavtrack.filter and read here
+_FP: Final = FilterParams()
+_IMM: Final = ImmParams()
 
 
 class RunConfig(_Model):
@@ -60,6 +64,18 @@ class PitchChangeConfig(_Model):
     pitch_rate_dps: float = Field(gt=0, le=360)
 
 
+class SpeedChangeConfig(_Model):
+    """A speed change along the track: the speed goes to ``speed_mps`` at a constant
+    acceleration (or deceleration). No default for either: a maneuver is what the scenario is
+    about, so each is written out, as a turn's rate is."""
+
+    start_s: float = Field(ge=0, description="time the change begins, from the start of the run")
+    speed_mps: float = Field(ge=0, le=MAX_SPEED_MPS, description="speed after it")
+    acceleration_mps2: float = Field(
+        gt=0, le=MAX_ACCELERATION_MPS2, description="along the track, magnitude; sign as needed"
+    )
+
+
 class ObserverConfig(_Model):
     speed_mps: float = Field(ge=0, le=MAX_SPEED_MPS)
     course_deg: float = Field(ge=-360, le=360, description="clockwise from north")
@@ -67,16 +83,62 @@ class ObserverConfig(_Model):
         default=90.0, ge=0, le=180, description="from the vertical: 90 = level"
     )
     maneuvers: tuple[ManeuverConfig, ...] = Field(default=(), description="turns, in time order")
+    pitch_changes: tuple[PitchChangeConfig, ...] = Field(
+        default=(), description="climbs and descents, in time order; none: the pitch is held"
+    )
+    speed_changes: tuple[SpeedChangeConfig, ...] = Field(
+        default=(), description="accelerations and decelerations, in time order; none: constant"
+    )
+
+
+# How a recorded target's maneuvers are found (sim.recorded_target): the velocity's mean rate
+# of change over a window. Defaults, each on a stated principle (none tuned on a result):
+# 1 deg/s, the slowest maneuver rate of the shipped scenarios (scenario3's pitch changes), so a
+# recorded maneuver is at least as marked as the gentlest synthetic one; 1 m/s^2, ten times the
+# shipped scenarios' truth plant noise (0.1 m/s^2, 1 sigma), beyond what a nearly-constant-
+# velocity target's noise explains; 3 s, more than ten fixes of ArduPilot's 4-5 Hz
+# GLOBAL_POSITION_INT (one bad fix cannot make a maneuver) and far shorter than the shipped
+# scenarios' shortest maneuver (20 s).
+DEFAULT_RECORDING_TURN_RATE_DPS: Final = 1.0
+DEFAULT_RECORDING_ACCELERATION_MPS2: Final = 1.0
+DEFAULT_RECORDING_WINDOW_S: Final = 3.0
+
+
+# The keys that give a synthetic target's motion, and those that only a recorded one takes.
+_SYNTHETIC_MOTION_KEYS: Final = (
+    "speed_mps",
+    "course_deg",
+    "pitch_deg",
+    "maneuver",
+    "maneuvers",
+    "pitch_changes",
+    "speed_changes",
+)
+_RECORDING_KEYS: Final = (
+    "recording_system_id",
+    "recording_start_s",
+    "recording_maneuver_turn_rate_dps",
+    "recording_maneuver_acceleration_mps2",
+    "recording_maneuver_window_s",
+)
 
 
 class TargetConfig(_Model):
+    """The target: placed at ``initial_*`` from the observer at t = 0, then either flying the
+    synthetic motion of ``speed_mps``, ``course_deg``, ... or, with ``recording``, the
+    GLOBAL_POSITION_INT flight path of a tlog (see :mod:`sim.recorded_target`)."""
+
     initial_range_m: float = Field(gt=0, le=MAX_DISTANCE_M)
     initial_bearing_deg: float = Field(ge=-360, le=360, description="clockwise from north")
     initial_elevation_deg: float = Field(
         ge=-90, le=90, description="above the observer's horizontal"
     )
-    speed_mps: float = Field(ge=0, le=MAX_SPEED_MPS)
-    course_deg: float = Field(ge=-360, le=360)
+    speed_mps: float | None = Field(
+        default=None, ge=0, le=MAX_SPEED_MPS, description="required unless `recording`"
+    )
+    course_deg: float | None = Field(
+        default=None, ge=-360, le=360, description="required unless `recording`"
+    )
     pitch_deg: float = Field(
         default=90.0, ge=0, le=180, description="from the vertical: 90 = level"
     )
@@ -90,6 +152,77 @@ class TargetConfig(_Model):
     pitch_changes: tuple[PitchChangeConfig, ...] = Field(
         default=(), description="climbs and descents, in time order"
     )
+    speed_changes: tuple[SpeedChangeConfig, ...] = Field(
+        default=(), description="accelerations and decelerations, in time order; none: constant"
+    )
+    recording: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=4096,
+        description="a tlog whose GLOBAL_POSITION_INT the target flies, relative to the "
+        "scenario file's directory (or absolute); none: the synthetic motion above",
+    )
+    recording_system_id: int | None = Field(
+        default=None,
+        ge=1,
+        le=255,
+        description="whose fixes; none: the sender with the most, as for a recorded observer",
+    )
+    recording_start_s: float = Field(
+        default=0.0,
+        ge=0,
+        le=MAX_DURATION_S,
+        description="the scenario's t = 0, in s after the recording's first usable fix; "
+        "0: the whole recorded flight from its start",
+    )
+    recording_maneuver_turn_rate_dps: float = Field(
+        default=DEFAULT_RECORDING_TURN_RATE_DPS,
+        gt=0,
+        le=360,
+        description="a maneuver: the velocity's direction turning faster (mean over the "
+        "window); 1 deg/s, the slowest rate of the shipped scenarios' maneuvers",
+    )
+    recording_maneuver_acceleration_mps2: float = Field(
+        default=DEFAULT_RECORDING_ACCELERATION_MPS2,
+        gt=0,
+        le=MAX_ACCELERATION_MPS2,
+        description="or the velocity changing faster (mean over the window); 1 m/s^2, ten "
+        "times the shipped scenarios' truth plant noise",
+    )
+    recording_maneuver_window_s: float = Field(
+        default=DEFAULT_RECORDING_WINDOW_S,
+        gt=0,
+        le=3600,
+        description="the window the rates are averaged over; 3 s, more than ten fixes at "
+        "ArduPilot's 4-5 Hz, far shorter than the shipped scenarios' shortest maneuver (20 s)",
+    )
+
+    @field_validator("recording")
+    @classmethod
+    def _a_path(cls, recording: str | None) -> str | None:
+        if recording is not None and ("\0" in recording or not recording.strip()):
+            raise ValueError("must be a file's path")
+        return recording
+
+    @model_validator(mode="after")
+    def _recorded_or_synthetic(self) -> TargetConfig:
+        # by value, not by presence: a dumped scenario (the truth file's) holds every key
+        fields = type(self).model_fields
+        if self.recording is not None:
+            extra = [k for k in _SYNTHETIC_MOTION_KEYS if getattr(self, k) != fields[k].default]
+            if extra:
+                keys = ", ".join(f"target.{k}" for k in extra)
+                raise ValueError(f"{keys}: not used with target.recording (it flies the recording)")
+        else:
+            extra = [k for k in _RECORDING_KEYS if getattr(self, k) != fields[k].default]
+            if extra:
+                keys = ", ".join(f"target.{k}" for k in extra)
+                raise ValueError(f"{keys}: only used with target.recording")
+            missing = [k for k in ("speed_mps", "course_deg") if getattr(self, k) is None]
+            if missing:
+                keys = ", ".join(f"target.{k}" for k in missing)
+                raise ValueError(f"{keys}: required (unless target.recording is given)")
+        return self
 
     def turns(self) -> tuple[ManeuverConfig, ...]:
         """Every course turn in time order: `maneuver` first, then `maneuvers`."""
@@ -103,25 +236,38 @@ class SensorConfig(_Model):
 
 
 class ImmConfig(_Model):
-    """The IMM's own values; see :class:`mavtrack.filter.ImmParams` for the reasons."""
+    """The IMM's own values; see :class:`mavtrack.filter.ImmParams` for the reasons (and the
+    defaults, which are taken from it: written once)."""
 
-    turn_rate_dps: float = Field(default=3.0, gt=0, le=360, description="the turning modes' rate")
+    turn_rate_dps: float = Field(
+        default=_IMM.turn_rate_dps, gt=0, le=360, description="the turning modes' rate"
+    )
     turn_sigma_w_mps2: float = Field(
-        default=1.0, ge=0, le=MAX_ACCELERATION_MPS2, description="turning modes' plant noise"
+        default=_IMM.turn_sigma_w_mps2,
+        ge=0,
+        le=MAX_ACCELERATION_MPS2,
+        description="turning modes' plant noise",
     )
     # a sojourn shorter than 0.1 s switches faster than any sensor measures (and 1/sojourn
     # in the generator's exponential would overflow near 0)
     sojourn_cv_s: float = Field(
-        default=120.0, ge=0.1, le=MAX_DURATION_S, description="mean time flying straight"
+        default=_IMM.sojourn_cv_s,
+        ge=0.1,
+        le=MAX_DURATION_S,
+        description="mean time flying straight",
     )
     sojourn_turn_s: float = Field(
-        default=30.0, ge=0.1, le=MAX_DURATION_S, description="mean time in a turn"
+        default=_IMM.sojourn_turn_s, ge=0.1, le=MAX_DURATION_S, description="mean time in a turn"
     )
     modes: tuple[Literal["cv", "right", "left", "maneuver"], ...] = Field(
-        default=("cv", "right", "left"), description="'cv' first, then the maneuvering modes"
+        default=cast(tuple[Literal["cv", "right", "left", "maneuver"], ...], _IMM.modes),
+        description="'cv' first, then the maneuvering modes",
     )
     maneuver_sigma_w_mps2: float = Field(
-        default=10.0, ge=0, le=MAX_ACCELERATION_MPS2, description="the 'maneuver' mode's noise"
+        default=_IMM.maneuver_sigma_w_mps2,
+        ge=0,
+        le=MAX_ACCELERATION_MPS2,
+        description="the 'maneuver' mode's noise",
     )
 
     @field_validator("modes")
@@ -135,21 +281,26 @@ class ImmConfig(_Model):
 
 
 class FilterConfig(_Model):
-    """The paper's filter; see :class:`mavtrack.filter.FilterParams` for what each one means.
+    """The estimator; see :class:`mavtrack.filter.FilterParams` for what each value means (and
+    the defaults, which are taken from it: written once).
 
-    ``method`` picks the estimator: "paper" (the paper's EKF) or "imm" (the interacting multiple
+    ``method`` picks the estimator: "paper" (the paper's EKF), "imm" (the interacting multiple
     model, which shares the measurement model, gate, window and initiation above, takes its
-    straight mode's plant noise from ``sigma_w_mps2`` and the rest from ``[filter.imm]``).
+    straight mode's plant noise from ``sigma_w_mps2`` and the rest from ``[filter.imm]``) or
+    "vsimm" (the straight model alone, switching the IMM's model group on and off). It is read
+    in one place, :meth:`estimator`.
     """
 
-    method: Literal["paper", "imm"] = "paper"
-    sigma_w_mps2: float = Field(default=0.1, ge=0, le=MAX_ACCELERATION_MPS2)
-    window: int = Field(default=5, ge=1, le=100)
-    confidence: float = Field(default=0.99, gt=0, lt=1)
-    fudge_factor: float = Field(default=10.0, ge=1, le=1e4, description="Q x this: 100x sigma")
-    gate_confidence: float = Field(default=0.9999, gt=0, lt=1)
-    initiation: Literal["two_point", "single_point"] = "two_point"
-    init_speed_sigma_mps: float = Field(default=300.0, gt=0, le=MAX_SPEED_MPS)
+    method: Literal["paper", "imm", "vsimm"] = "paper"
+    sigma_w_mps2: float = Field(default=_FP.sigma_w_mps2, ge=0, le=MAX_ACCELERATION_MPS2)
+    window: int = Field(default=_FP.window, ge=1, le=100)
+    confidence: float = Field(default=_FP.confidence, gt=0, lt=1)
+    fudge_factor: float = Field(
+        default=_FP.fudge_factor, ge=1, le=1e4, description="Q x this: 100x sigma"
+    )
+    gate_confidence: float = Field(default=_FP.gate_confidence, gt=0, lt=1)
+    initiation: Literal["two_point", "single_point"] = _FP.initiation
+    init_speed_sigma_mps: float = Field(default=_FP.init_speed_sigma_mps, gt=0, le=MAX_SPEED_MPS)
     imm: ImmConfig = ImmConfig()
 
     def params(self) -> FilterParams:
@@ -158,13 +309,28 @@ class FilterConfig(_Model):
     def imm_params(self) -> ImmParams:
         return ImmParams(base=self.params(), **self.imm.model_dump())
 
+    def estimator(self) -> Estimator[Any]:
+        """The estimator ``method`` names: the one place the method is read."""
+        if self.method == "imm":
+            return Imm(self.imm_params())
+        if self.method == "vsimm":
+            return Vsimm(self.imm_params())
+        return PaperFilter(self.params())
+
 
 class EvaluationConfig(_Model):
-    """The acceptance criterion of Table 2 (course and speed from the paper; elevation ours)."""
+    """The acceptance criterion of Table 2 (course and speed from the paper; elevation and the
+    vertical speed ours)."""
 
     course_tolerance_deg: float = Field(default=3.0, gt=0)
     speed_tolerance_mps: float = Field(default=1.0, gt=0)
     elevation_tolerance_deg: float = Field(default=0.33, gt=0)
+    vertical_speed_tolerance_mps: float = Field(
+        default=1.0,
+        gt=0,
+        description="ours (the paper scores no vertical): the paper's speed tolerance, 1 m/s, "
+        "applied to the up component of the target's velocity; not part of Table 2's total",
+    )
 
 
 class PaperSegment(_Model):
@@ -213,14 +379,28 @@ class ScenarioConfig(_Model):
                 f"target.maneuver.start_s ({m.start_s}) must be before run.duration_s "
                 f"({self.run.duration_s})"
             )
-        _check_in_order("target turns", self.target.course_deg, self.target.turns())
-        _check_in_order("observer.maneuvers", self.observer.course_deg, self.observer.maneuvers)
-        _check_in_order("target.pitch_changes", self.target.pitch_deg, self.target.pitch_changes)
-        starts = [c.start_s for c in self.target.turns() + self.observer.maneuvers]
-        starts += [c.start_s for c in self.target.pitch_changes]
-        if any(s >= self.run.duration_s for s in starts):
+        t, o = self.target, self.observer
+        if t.course_deg is not None:  # else a recording: no synthetic maneuvers
+            _check_in_order("target turns", t.course_deg, t.turns())
+        _check_in_order("observer.maneuvers", o.course_deg, o.maneuvers)
+        _check_in_order("target.pitch_changes", t.pitch_deg, t.pitch_changes)
+        _check_in_order("observer.pitch_changes", o.pitch_deg, o.pitch_changes)
+        if t.speed_mps is not None:
+            _check_in_order("target.speed_changes", t.speed_mps, t.speed_changes)
+        _check_in_order("observer.speed_changes", o.speed_mps, o.speed_changes)
+        changes: dict[str, Sequence[ManeuverConfig | PitchChangeConfig | SpeedChangeConfig]] = {
+            "target turns": t.turns(),
+            "target.pitch_changes": t.pitch_changes,
+            "target.speed_changes": t.speed_changes,
+            "observer.maneuvers": o.maneuvers,
+            "observer.pitch_changes": o.pitch_changes,
+            "observer.speed_changes": o.speed_changes,
+        }
+        late = [k for k, v in changes.items() if any(c.start_s >= self.run.duration_s for c in v)]
+        if late:
             raise ValueError(
-                f"every maneuver must start before run.duration_s ({self.run.duration_s})"
+                f"every maneuver must start before run.duration_s ({self.run.duration_s}): "
+                f"not so in {', '.join(late)}"
             )
         if not math.isfinite(self.run.duration_s / self.run.measurement_interval_s):
             raise ValueError("run.duration_s / run.measurement_interval_s is not finite")
@@ -228,21 +408,26 @@ class ScenarioConfig(_Model):
 
 
 def _check_in_order(
-    what: str, initial_deg: float, changes: Sequence[ManeuverConfig | PitchChangeConfig]
+    what: str,
+    initial: float,
+    changes: Sequence[ManeuverConfig | PitchChangeConfig | SpeedChangeConfig],
 ) -> None:
     """Each change must begin after the previous one has ended (turns the shorter way)."""
-    angle_deg, end_s = initial_deg, -math.inf
+    value, end_s = initial, -math.inf
     for c in changes:
         if c.start_s < end_s:
             raise ValueError(
                 f"{what}: the one at {c.start_s} s begins before the last ends ({end_s:g} s)"
             )
         if isinstance(c, ManeuverConfig):
-            delta = 180.0 - (180.0 - (c.course_deg - angle_deg)) % 360.0
-            angle_deg, end_s = c.course_deg, c.start_s + abs(delta) / c.turn_rate_dps
+            delta = 180.0 - (180.0 - (c.course_deg - value)) % 360.0
+            value, end_s = c.course_deg, c.start_s + abs(delta) / c.turn_rate_dps
+        elif isinstance(c, PitchChangeConfig):
+            delta = c.pitch_deg - value
+            value, end_s = c.pitch_deg, c.start_s + abs(delta) / c.pitch_rate_dps
         else:
-            delta = c.pitch_deg - angle_deg
-            angle_deg, end_s = c.pitch_deg, c.start_s + abs(delta) / c.pitch_rate_dps
+            delta = c.speed_mps - value
+            value, end_s = c.speed_mps, c.start_s + abs(delta) / c.acceleration_mps2
 
 
 M = TypeVar("M", bound=BaseModel)
@@ -482,4 +667,14 @@ def load_tracker(path: str | Path | None, overrides: Sequence[str] = ()) -> Trac
 
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> ScenarioConfig:
-    return load(path, ScenarioConfig, overrides)
+    """Read and validate a scenario; a relative ``target.recording`` (also one given in
+    ``overrides``) is taken relative to the file's directory and made absolute, so the loaded
+    scenario (and the truth file that carries it) names the recording wherever it is used."""
+    cfg = load(path, ScenarioConfig, overrides)
+    recording = cfg.target.recording
+    if recording is not None and not Path(recording).is_absolute():
+        resolved = str((Path(path).parent / recording).resolve())
+        cfg = cfg.model_copy(
+            update={"target": cfg.target.model_copy(update={"recording": resolved})}
+        )
+    return cfg

@@ -139,12 +139,12 @@ def replay(path: str | Path, cfg: TrackerConfig) -> ReplayResult:
                 result.recorded_estimates.append(estimate_fields(frame.message))
             continue
         # the recording's own receive times stand for the live service's clock (a new ownship
-        # timeline waits confirm_s of it); no addresses: a recording has none to bind
-        for message in pipeline.handle(frame, None, record.timestamp_usec * 1e-6):
+        # timeline waits confirm_s of it); no addresses: a recording has none to bind. Only
+        # the messages are kept: a replay has no log to write the decision's events to
+        for message in pipeline.handle(frame, None, record.timestamp_usec * 1e-6).messages:
             if message.get_type() == TRACK_ESTIMATE:
                 (sent,) = wire.decode(wire.encode(message)).frames
                 result.estimates.append(estimate_fields(sent.message))
-        pipeline.drain_events()  # a replay has no log to write them to
     result.defect = reader.defect
     result.rejected_records = reader.rejected.nonzero()
     result.counters = pipeline.counters()

@@ -1,32 +1,28 @@
-"""Tracks: the pure filter composed with initiation and the maneuver detector, per target.
+"""Tracks: an estimator composed with initiation, per target.
 
 Time is an argument: nothing here reads a clock, so a replay gives the live numbers. The
 observer's position comes in with each measurement (interpolated by the caller); a track turns
-consecutive positions into the observer displacement of the control input (25).
+consecutive positions into the observer displacement of the control input (25). The track holds
+any estimator of :mod:`mavtrack.filter.estimator` and never asks which one; a measurement is any
+of :mod:`mavtrack.filter.measurement` (a track fuses range/bearing/elevation and position fixes
+alike).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
-from .filter import FilterParams, FilterState, StepReport, start, step
-from .filter.ekf import predict_relative
+from .filter.estimator import Estimator
 from .filter.health import healthy
-from .filter.imm import ImmParams, ImmReport, ImmState, imm_predict_modes, imm_start, imm_step
 from .filter.initiation import single_point, two_point
+from .filter.measurement import Measurement
 from .filter.models import Array
+from .track_status import TrackStatus
 
-
-class TrackStatus(IntEnum):
-    """Same values as the dialect's MAVTRACK_TRACK_STATUS."""
-
-    INITIATING = 0  # waiting for the second measurement of a two-point start
-    TRACKING = 1
-    COASTING = 2
-    LOST = 3
+__all__ = ["Track", "TrackOutput", "TrackStatus"]
 
 
 @dataclass(frozen=True)
@@ -43,29 +39,23 @@ class TrackOutput:
     accepted: bool
     gated: bool
     update_count: int  # measurements fused so far, initiation included
-    mode_probabilities: tuple[float, ...] = ()  # the IMM's, in its modes' order; () for "paper"
+    mode_probabilities: tuple[float, ...] = ()  # in the estimator's modes' order; () for one
+    structure_changed: bool = False  # the estimator switched its model group
 
 
 @dataclass(frozen=True)
 class _Pending:
     time_s: float
-    z: Array
-    r: Array
+    measurement: Measurement
     observer_enu_m: Array
-    rotation: Array | None
 
 
 class Track:
-    """One target. ``process`` fuses measurements in time order.
+    """One target. ``process`` fuses measurements in time order with ``estimator``."""
 
-    With ``imm`` the estimator is the interacting multiple model (same measurement model,
-    gate, window and initiation); without it, the paper's EKF.
-    """
-
-    def __init__(self, params: FilterParams, imm: ImmParams | None = None) -> None:
-        self.params = params
-        self.imm = imm
-        self._state: FilterState | ImmState | None = None
+    def __init__(self, estimator: Estimator[Any]) -> None:
+        self.estimator = estimator
+        self._state: Any = None
         self._pending: _Pending | None = None
         self._last_time_s = 0.0
         self._last_observer_enu_m = np.zeros(3)
@@ -73,7 +63,8 @@ class Track:
         self.status = TrackStatus.INITIATING
 
     @property
-    def state(self) -> FilterState | ImmState | None:
+    def state(self) -> Any:
+        """The estimator's state (None before initiation)."""
         return self._state
 
     @property
@@ -83,33 +74,17 @@ class Track:
         return self._pending.time_s if self._pending is not None else None
 
     def process(
-        self,
-        time_s: float,
-        z: Array,
-        r: Array,
-        observer_enu_m: Array,
-        sensor_rotation: Array | None = None,
+        self, time_s: float, measurement: Measurement, observer_enu_m: Array
     ) -> TrackOutput:
         """Fuse one measurement taken at ``time_s`` (later than the last one)."""
-        z = np.asarray(z, dtype=np.float64)
         observer_enu_m = np.asarray(observer_enu_m, dtype=np.float64)
         if self._state is None:
-            return self._initiate(time_s, z, r, observer_enu_m, sensor_rotation)
-        dt_s = time_s - self._last_time_s
-        displacement = observer_enu_m - self._last_observer_enu_m
-        modes: tuple[float, ...] = ()
-        rep: StepReport | ImmReport
-        if isinstance(self._state, ImmState):
-            assert self.imm is not None
-            self._state, irep = imm_step(
-                self._state, dt_s, z, r, displacement, self.imm, sensor_rotation
-            )
-            modes = tuple(irep.mode_probabilities.tolist())
-            rep = irep
-        else:
-            self._state, rep = step(
-                self._state, dt_s, z, r, displacement, self.params, sensor_rotation
-            )
+            return self._initiate(time_s, measurement, observer_enu_m)
+        est = self.estimator
+        prior = est.predict(
+            self._state, time_s - self._last_time_s, observer_enu_m - self._last_observer_enu_m
+        )
+        self._state, rep = est.update(prior, measurement)
         self._last_time_s, self._last_observer_enu_m = time_s, observer_enu_m
         self.update_count += int(rep.accepted)
         self.status = TrackStatus.TRACKING
@@ -124,65 +99,64 @@ class Track:
             bool(rep.accepted),
             bool(rep.gated),
             self.update_count,
-            modes,
+            tuple(rep.mode_probabilities.tolist()),
+            bool(rep.structure_changed),
         )
 
     def healthy(self) -> bool:
-        """The filter's state is finite and its covariance symmetric positive definite."""
+        """The estimator's state is finite and its covariance symmetric positive definite."""
         return self._state is None or healthy(self._state.x, self._state.p)
 
     def predicted(self, time_s: float, observer_enu_m: Array, status: TrackStatus) -> TrackOutput:
         """The estimate carried forward to ``time_s`` without a measurement (nothing stored)."""
         if self._state is None:
             raise ValueError("no state to predict from")
-        dt = time_s - self._last_time_s
-        displacement = observer_enu_m - self._last_observer_enu_m
-        modes: tuple[float, ...] = ()
-        if isinstance(self._state, ImmState):
-            assert self.imm is not None
-            x, p, mix = imm_predict_modes(self._state, dt, displacement, self.imm)
-            modes = tuple(mix.tolist())  # the mode mix predicted to time_s
-        else:
-            w = self.params.sigma_w_mps2**2  # nominal Q: no fudge factor on a coast
-            x, p = predict_relative(self._state.x, self._state.p, dt, w, displacement)
+        prior = self.estimator.predict(
+            self._state, time_s - self._last_time_s, observer_enu_m - self._last_observer_enu_m
+        )
         self.status = status
         nan = float("nan")
+        modes = tuple(self.estimator.mode_probabilities(prior).tolist())
         return TrackOutput(
-            time_s, status, x, p, nan, nan, False, False, False, self.update_count, modes
+            time_s,
+            status,
+            prior.x,
+            prior.p,
+            nan,
+            nan,
+            False,
+            False,
+            False,
+            self.update_count,
+            modes,
         )
 
     def _initiate(
-        self, time_s: float, z: Array, r: Array, observer_enu_m: Array, rotation: Array | None
+        self, time_s: float, measurement: Measurement, observer_enu_m: Array
     ) -> TrackOutput:
+        base = self.estimator.base
         first = self._pending
-        if self.params.initiation == "two_point":
+        if base.initiation == "two_point":
             if first is None or time_s <= first.time_s:
                 # the first of two: report a position-only estimate (at rest, wide velocity)
-                self._pending = _Pending(time_s, z, r, observer_enu_m, rotation)
-                x, p = single_point(z, r, self.params.init_speed_sigma_mps, rotation)
+                self._pending = _Pending(time_s, measurement, observer_enu_m)
+                x, p = single_point(measurement, base.init_speed_sigma_mps)
                 self.update_count = 1
                 return self._initiation_output(time_s, TrackStatus.INITIATING, x, p)
             x, p = two_point(
-                first.z,
-                first.r,
-                z,
-                r,
+                first.measurement,
+                measurement,
                 time_s - first.time_s,
                 observer_enu_m - first.observer_enu_m,
-                (first.rotation, rotation),
             )
             self.update_count = 2
         else:
-            x, p = single_point(z, r, self.params.init_speed_sigma_mps, rotation)
+            x, p = single_point(measurement, base.init_speed_sigma_mps)
             self.update_count = 1
-        self._state = (
-            imm_start(x, p, self.imm) if self.imm is not None else start(x, p, self.params)
-        )
+        self._state = self.estimator.start(x, p)
         self._pending = None
         self._last_time_s, self._last_observer_enu_m = time_s, observer_enu_m
-        modes: tuple[float, ...] = ()
-        if isinstance(self._state, ImmState):  # the IMM starts at its chain's stationary mix
-            modes = tuple(self._state.mode_probabilities.tolist())
+        modes = tuple(self.estimator.mode_probabilities(self._state).tolist())
         return self._initiation_output(time_s, TrackStatus.TRACKING, x, p, modes)
 
     def _initiation_output(

@@ -12,8 +12,18 @@ import numpy as np
 
 from mavtrack.config import ScenarioConfig
 
+from .recorded_target import RecordedTarget, load_recorded_target
 from .sensor import SensorNoise, noisy_measurements
-from .truth import Array, Mover, PitchChange, Trajectory, Turn, add_velocity_noise, fly
+from .truth import (
+    Array,
+    Mover,
+    PitchChange,
+    SpeedChange,
+    Trajectory,
+    Turn,
+    add_velocity_noise,
+    fly,
+)
 
 
 @dataclass(frozen=True)
@@ -37,19 +47,46 @@ def measurement_times_s(cfg: ScenarioConfig) -> Array:
 def observer_mover(cfg: ScenarioConfig) -> Mover:
     o = cfg.observer
     turns = tuple(Turn(m.start_s, m.course_deg, m.turn_rate_dps) for m in o.maneuvers)
-    return Mover((0.0, 0.0, 0.0), o.speed_mps, o.course_deg, o.pitch_deg, turns=turns)
+    return Mover(
+        (0.0, 0.0, 0.0),
+        o.speed_mps,
+        o.course_deg,
+        o.pitch_deg,
+        turns=turns,
+        pitch_changes=tuple(
+            PitchChange(p.start_s, p.pitch_deg, p.pitch_rate_dps) for p in o.pitch_changes
+        ),
+        speed_changes=tuple(
+            SpeedChange(c.start_s, c.speed_mps, c.acceleration_mps2) for c in o.speed_changes
+        ),
+    )
 
 
-def target_mover(cfg: ScenarioConfig) -> Mover:
-    """The target starts at the configured range, bearing and elevation from the observer."""
+def target_start_enu_m(cfg: ScenarioConfig) -> tuple[float, float, float]:
+    """The target at t = 0: the configured range, bearing and elevation from the observer."""
     t = cfg.target
     b, e = np.radians(t.initial_bearing_deg), np.radians(t.initial_elevation_deg)
     r = t.initial_range_m
     start = (r * np.cos(e) * np.sin(b), r * np.cos(e) * np.cos(b), r * np.sin(e))
+    return (float(start[0]), float(start[1]), float(start[2]))
+
+
+def target_mover(cfg: ScenarioConfig) -> Mover:
+    """The target starts at the configured range, bearing and elevation from the observer.
+
+    ValueError for a recorded target (``target.recording``): it has no closed-form motion; its
+    truth is :func:`truth`'s and its maneuvers :func:`maneuver_intervals_s`'.
+    """
+    t = cfg.target
+    if t.recording is not None or t.speed_mps is None or t.course_deg is None:
+        raise ValueError(
+            f"the target flies a recording ({t.recording}): it has no Mover; "
+            "use sim.scenario.truth and sim.scenario.maneuver_intervals_s"
+        )
     m = t.maneuver
     turn = Turn(m.start_s, m.course_deg, m.turn_rate_dps) if m is not None else None
     return Mover(
-        (float(start[0]), float(start[1]), float(start[2])),
+        target_start_enu_m(cfg),
         t.speed_mps,
         t.course_deg,
         t.pitch_deg,
@@ -58,7 +95,63 @@ def target_mover(cfg: ScenarioConfig) -> Mover:
         pitch_changes=tuple(
             PitchChange(p.start_s, p.pitch_deg, p.pitch_rate_dps) for p in t.pitch_changes
         ),
+        speed_changes=tuple(
+            SpeedChange(c.start_s, c.speed_mps, c.acceleration_mps2) for c in t.speed_changes
+        ),
     )
+
+
+def recorded_target(cfg: ScenarioConfig) -> RecordedTarget | None:
+    """The recorded flight the target flies over the run, or None for a synthetic target.
+
+    ValueError naming the file if it cannot be read or does not cover the run (see
+    :mod:`sim.recorded_target`). A relative path is taken from the working directory here:
+    :func:`mavtrack.config.load_scenario` has already made a file's own relative path absolute.
+    """
+    t = cfg.target
+    if t.recording is None:
+        return None
+    return load_recorded_target(
+        t.recording, t.recording_system_id, t.recording_start_s, cfg.run.duration_s
+    )
+
+
+def maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]:
+    """Every maneuver of the target as (start_s, end_s), in time order, for per-maneuver phases.
+
+    A synthetic target's turns, pitch changes and speed changes; a recorded target's maneuvers
+    as :meth:`sim.recorded_target.RecordedTarget.maneuver_intervals_s` finds them. Maneuvers
+    that overlap or touch (one begins as or before another ends: no straight flight between
+    them) are merged into one; a change to the value already held (zero length) does nothing
+    and is no maneuver; ends are clipped to the run's duration.
+    """
+    recorded = recorded_target(cfg)
+    if recorded is None:
+        raw = target_mover(cfg).maneuver_intervals_s()
+    else:
+        t = cfg.target
+        raw = recorded.maneuver_intervals_s(
+            t.recording_maneuver_turn_rate_dps,
+            t.recording_maneuver_acceleration_mps2,
+            t.recording_maneuver_window_s,
+        )
+    return merge_intervals(raw, cfg.run.duration_s)
+
+
+def merge_intervals(
+    intervals: tuple[tuple[float, float], ...], end_s: float
+) -> tuple[tuple[float, float], ...]:
+    """Sorted, overlapping or touching ones merged, zero-length ones dropped, clipped to
+    [0, end_s]."""
+    merged: list[tuple[float, float]] = []
+    for start, end in sorted((max(a, 0.0), min(b, end_s)) for a, b in intervals):
+        if end <= start:
+            continue
+        if merged and start <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], end))
+        else:
+            merged.append((start, end))
+    return tuple(merged)
 
 
 def sensor_noise(cfg: ScenarioConfig) -> SensorNoise:
@@ -75,7 +168,11 @@ def run_rngs(seed: int, runs: int) -> list[np.random.Generator]:
 def truth(cfg: ScenarioConfig, rng: np.random.Generator | None = None) -> Truth:
     """The scenario's true paths; with ``rng`` and target velocity noise, a perturbed target."""
     times = measurement_times_s(cfg)
-    target = fly(target_mover(cfg), times)
+    recorded = recorded_target(cfg)
+    if recorded is None:
+        target = fly(target_mover(cfg), times)
+    else:
+        target = recorded.trajectory(times, target_start_enu_m(cfg))
     if rng is not None:
         target = add_velocity_noise(target, cfg.target.velocity_noise_mps2, rng)
     return Truth(fly(observer_mover(cfg), times), target)

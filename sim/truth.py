@@ -4,10 +4,12 @@ Frame: x east, y north, z up (m). Course is clockwise from north; pitch is from 
 90 deg is level flight: ``vx = v sin(course) sin(pitch)``, ``vy = v cos(course) sin(pitch)``,
 ``vz = v cos(pitch)`` (1)-(3), (13)-(15). A maneuver is a turn at a constant rate from the
 course held to a new course, the shorter way, starting at a given time; a pitch change likewise
-changes the pitch at a constant rate (a pull-up or a push-over). A mover may make several of
-each, in time order (turns may not overlap each other, nor pitch changes each other; a turn and a
-pitch change may). Speed is constant. Positions are the exact integral of the velocity, piece by
-piece between the maneuvers' starts and ends, not a stepped approximation.
+changes the pitch at a constant rate (a pull-up or a push-over); a speed change changes the
+speed along the track at a constant acceleration. A mover may make several of each, in time
+order (turns may not overlap each other, nor pitch changes each other, nor speed changes each
+other; maneuvers of different kinds may). Positions are the exact integral of the velocity,
+piece by piece between the maneuvers' starts and ends (where course, pitch and speed are each
+linear in time), in closed form, not a stepped approximation.
 """
 
 from __future__ import annotations
@@ -45,8 +47,25 @@ class PitchChange:
 
 
 @dataclass(frozen=True)
+class SpeedChange:
+    """A speed change along the track: the speed goes to ``speed_mps`` at ``acceleration_mps2``
+    (an acceleration or a deceleration, whichever the new speed needs)."""
+
+    start_s: float  # s from the start of the run
+    speed_mps: float  # speed after the change (>= 0)
+    acceleration_mps2: float  # magnitude of the along-track acceleration (> 0)
+
+    def __post_init__(self) -> None:
+        if not self.acceleration_mps2 > 0:
+            raise ValueError(f"acceleration must be > 0 m/s^2, got {self.acceleration_mps2}")
+        if not self.speed_mps >= 0:
+            raise ValueError(f"speed must be >= 0 m/s, got {self.speed_mps}")
+
+
+@dataclass(frozen=True)
 class _Ramp:
-    """An angle changing at a constant signed rate (rad/s) from start_s to end_s."""
+    """A quantity changing at a constant signed rate (rad/s, or m/s^2 for the speed) from
+    start_s to end_s."""
 
     start_s: float
     end_s: float
@@ -55,9 +74,11 @@ class _Ramp:
 
 @dataclass(frozen=True)
 class Mover:
-    """A body moving at constant speed: turns in course and changes of pitch at constant rates.
+    """A body in flight: turns in course and changes of pitch at constant rates, changes of
+    speed at constant accelerations.
 
     ``turn`` is the first (or only) turn; ``turns`` are further turns after it, in time order.
+    ``speed_mps`` is the speed at t = 0 (and throughout, without ``speed_changes``).
     """
 
     position_enu_m: tuple[float, float, float]  # at t = 0
@@ -67,10 +88,14 @@ class Mover:
     turn: Turn | None = None
     turns: tuple[Turn, ...] = ()
     pitch_changes: tuple[PitchChange, ...] = ()
+    speed_changes: tuple[SpeedChange, ...] = ()
 
     def __post_init__(self) -> None:
+        if not self.speed_mps >= 0:
+            raise ValueError(f"speed must be >= 0 m/s, got {self.speed_mps}")
         _course_ramps(self)  # raises on turns out of order or overlapping
         _pitch_ramps(self)
+        _speed_ramps(self)
 
     @property
     def all_turns(self) -> tuple[Turn, ...]:
@@ -84,8 +109,9 @@ class Mover:
         return min(a for a, _ in intervals), max(b for _, b in intervals)
 
     def maneuver_intervals_s(self) -> tuple[tuple[float, float], ...]:
-        """(start, end) of every turn and pitch change, in time order."""
-        ramps = _course_ramps(self) + _pitch_ramps(self)
+        """(start, end) of every turn, pitch change and speed change, in time order (not
+        merged: see :func:`sim.scenario.maneuver_intervals_s` for a scenario's phases)."""
+        ramps = _course_ramps(self) + _pitch_ramps(self) + _speed_ramps(self)
         return tuple(sorted((r.start_s, r.end_s) for r in ramps))
 
 
@@ -102,8 +128,14 @@ def _shorter_way_deg(from_deg: float, to_deg: float) -> float:
 
 
 def _ramps(
-    starts_s: list[float], deltas_deg: list[float], rates_dps: list[float], what: str
+    starts_s: list[float],
+    deltas_deg: list[float],
+    rates_dps: list[float],
+    what: str,
+    angle: bool = True,
 ) -> tuple[_Ramp, ...]:
+    """Consecutive ramps; with ``angle`` the deltas and rates are in degrees (the ramps' rates
+    in rad/s), without it in the quantity's own unit (the speed's m/s and m/s^2)."""
     ramps: list[_Ramp] = []
     for start_s, delta_deg, rate_dps in zip(starts_s, deltas_deg, rates_dps, strict=True):
         if ramps and start_s < ramps[-1].end_s:
@@ -111,7 +143,7 @@ def _ramps(
                 f"{what} at {start_s} s begins before the previous one ends "
                 f"({ramps[-1].end_s:.1f} s)"
             )
-        rate = float(np.sign(delta_deg) * np.radians(rate_dps))
+        rate = float(np.sign(delta_deg) * (np.radians(rate_dps) if angle else rate_dps))
         ramps.append(_Ramp(start_s, start_s + abs(delta_deg) / rate_dps, rate))
     return tuple(ramps)
 
@@ -136,8 +168,23 @@ def _pitch_ramps(mover: Mover) -> tuple[_Ramp, ...]:
     )
 
 
+def _speed_ramps(mover: Mover) -> tuple[_Ramp, ...]:
+    deltas, speed = [], mover.speed_mps
+    for change in mover.speed_changes:
+        deltas.append(change.speed_mps - speed)
+        speed = change.speed_mps
+    changes = mover.speed_changes
+    return _ramps(
+        [c.start_s for c in changes],
+        deltas,
+        [c.acceleration_mps2 for c in changes],
+        "a speed change",
+        angle=False,
+    )
+
+
 def _angle(initial_rad: float, ramps: tuple[_Ramp, ...], times_s: Array) -> Array:
-    """The angle at each time: the initial value plus every ramp's progress so far."""
+    """The angle (or the speed) at each time: the initial value plus every ramp's progress."""
     angle = np.full(times_s.shape, initial_rad)
     for r in ramps:
         angle = angle + r.rate_rps * (np.clip(times_s, r.start_s, r.end_s) - r.start_s)
@@ -162,6 +209,12 @@ def pitch_rad(mover: Mover, times_s: Array) -> Array:
     """The pitch at each time (rad from the vertical)."""
     t = np.asarray(times_s, dtype=np.float64)
     return _angle(float(np.radians(mover.pitch_deg)), _pitch_ramps(mover), t)
+
+
+def speed_mps(mover: Mover, times_s: Array) -> Array:
+    """The speed at each time (m/s)."""
+    t = np.asarray(times_s, dtype=np.float64)
+    return _angle(mover.speed_mps, _speed_ramps(mover), t)
 
 
 def _integral_cos(alpha0: Array, rate: Array, u: Array) -> Array:
@@ -192,25 +245,79 @@ def _displacement(
     return np.stack([east, north, up], axis=-1)
 
 
+def _j1(x: Array) -> Array:
+    """The spherical Bessel function ``j1(x) = (sin x - x cos x) / x^2``, stable near 0.
+
+    Below |x| = 0.1 its Taylor series to x^7 (the next term is under 1e-14 of the sum there);
+    above, the closed form (its cancellation costs under 1e-13 relative there).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    small = np.abs(x) < 0.1
+    xs = np.where(small, 1.0, x)
+    direct = (np.sin(xs) - xs * np.cos(xs)) / xs**2
+    x2 = x * x
+    series = x * (1.0 / 3.0 - x2 * (1.0 / 30.0 - x2 * (1.0 / 840.0 - x2 / 45360.0)))
+    return np.asarray(np.where(small, series, direct))
+
+
+def _moment_cos(alpha0: Array, rate: Array, u: Array) -> Array:
+    """Integral of s cos(alpha0 + rate s) over s in [0, u], stable as rate -> 0.
+
+    About the midpoint (s = u/2 + r, m = alpha0 + rate u/2, H = u/2) the even part integrates
+    to ``u/2`` times ``_integral_cos`` and the odd part to ``-2 sin(m) H^2 j1(rate H)``.
+    """
+    h = 0.5 * u
+    m = alpha0 + rate * h
+    return np.asarray(h * _integral_cos(alpha0, rate, u) - 2.0 * np.sin(m) * h**2 * _j1(rate * h))
+
+
+def _moment_sin(alpha0: Array, rate: Array, u: Array) -> Array:
+    """Integral of s sin(alpha0 + rate s) over s in [0, u] (see ``_moment_cos``)."""
+    h = 0.5 * u
+    m = alpha0 + rate * h
+    return np.asarray(h * _integral_sin(alpha0, rate, u) + 2.0 * np.cos(m) * h**2 * _j1(rate * h))
+
+
+def _moment(
+    course0: Array, course_rate: Array, pitch0: Array, pitch_rate: Array, u: Array
+) -> Array:
+    """Integral of s times the unit velocity direction over s in [0, u] (see
+    ``_displacement``): what a speed growing linearly, ``v0 + a s``, adds through ``a``."""
+    d0, kd = pitch0 - course0, pitch_rate - course_rate
+    s0, ks = pitch0 + course0, pitch_rate + course_rate
+    east = 0.5 * (_moment_cos(d0, kd, u) - _moment_cos(s0, ks, u))
+    north = 0.5 * (_moment_sin(s0, ks, u) + _moment_sin(d0, kd, u))
+    up = _moment_cos(pitch0, pitch_rate, u)
+    return np.stack([east, north, up], axis=-1)
+
+
 def fly(mover: Mover, times_s: Array) -> Trajectory:
     """Positions and velocities of ``mover`` at ``times_s``."""
     t = np.asarray(times_s, dtype=np.float64)
     course_ramps, pitch_ramps = _course_ramps(mover), _pitch_ramps(mover)
+    speed_ramps = _speed_ramps(mover)
     c0, p0 = float(np.radians(mover.course_deg)), float(np.radians(mover.pitch_deg))
-    # breakpoints: the angles are linear in time between consecutive ones
-    edges = sorted({0.0} | {e for r in course_ramps + pitch_ramps for e in (r.start_s, r.end_s)})
+    # breakpoints: the angles and the speed are linear in time between consecutive ones
+    ramps = course_ramps + pitch_ramps + speed_ramps
+    edges = sorted({0.0} | {e for r in ramps for e in (r.start_s, r.end_s)})
     b = np.asarray(edges)
 
     def piece(start_s: Array, u_s: Array) -> Array:
         """Displacement over [start, start + u] within one piece."""
-        d = _displacement(
+        angles = (
             _angle(c0, course_ramps, start_s),
             _rate(course_ramps, start_s),
             _angle(p0, pitch_ramps, start_s),
             _rate(pitch_ramps, start_s),
             u_s,
         )
-        return np.asarray(mover.speed_mps * d)
+        d = _displacement(*angles)
+        if not speed_ramps:  # constant speed: as before speed changes existed, to the bit
+            return np.asarray(mover.speed_mps * d)
+        # speed v0 + a s on the piece: v0 times the displacement plus a times the moment
+        v0 = _angle(mover.speed_mps, speed_ramps, start_s)[..., None]
+        a = _rate(speed_ramps, start_s)[..., None]
+        return np.asarray(v0 * d + a * _moment(*angles))
 
     # position at each breakpoint: the sum of the complete pieces before it
     at_edges = np.vstack([np.zeros((1, 3)), np.cumsum(piece(b[:-1], np.diff(b)), axis=0)])
@@ -222,7 +329,8 @@ def fly(mover: Mover, times_s: Array) -> Trajectory:
     # from t = 0 (a maneuver may have begun before it)
     position = travelled(t) - travelled(np.zeros(1)) + np.asarray(mover.position_enu_m)
     course, pitch = _angle(c0, course_ramps, t), _angle(p0, pitch_ramps, t)
-    velocity = mover.speed_mps * np.stack(
+    speed = _angle(mover.speed_mps, speed_ramps, t)[..., None] if speed_ramps else mover.speed_mps
+    velocity = speed * np.stack(
         [np.sin(course) * np.sin(pitch), np.cos(course) * np.sin(pitch), np.cos(pitch)], axis=-1
     )
     return Trajectory(t, position, velocity)

@@ -97,7 +97,7 @@ def test_the_config_knows_every_imm_mode_and_the_wire_has_room_for_them() -> Non
     from typing import get_args
 
     from mavtrack.config import ImmConfig
-    from mavtrack.filter.imm import MAX_MODES, MODE_KINDS
+    from mavtrack.filter.imm_params import MAX_MODES, MODE_KINDS
     from mavtrack.mavlink.messages import MODE_PROBABILITY_LEN
 
     (literal, _) = get_args(ImmConfig.model_fields["modes"].annotation)
@@ -145,3 +145,49 @@ def test_tracker_config_validates_and_defaults_match_file() -> None:
     cfg = load_tracker(CONFIG_DIR / "tracker.toml")
     assert cfg == TrackerConfig()  # every default is written out in the file, unchanged
     assert cfg.service.component_id == 191 and cfg.frame.origin is None
+
+
+def test_tracker_toml_writes_out_every_default() -> None:
+    """config/tracker.toml shows every key of the tracker's configuration (the defaults are
+    written once, in the code; the file is their visible copy, checked equal above)."""
+    import tomllib
+
+    from pydantic import BaseModel
+
+    from mavtrack.config import TrackerConfig
+
+    def keys(model: type[BaseModel], prefix: str = "") -> set[str]:
+        out: set[str] = set()
+        for name, field in model.model_fields.items():
+            kind = field.annotation
+            if isinstance(kind, type) and issubclass(kind, BaseModel):
+                out |= keys(kind, f"{prefix}{name}.")
+            else:
+                out.add(prefix + name)
+        return out
+
+    def present(table: dict[str, object], prefix: str = "") -> set[str]:
+        out: set[str] = set()
+        for k, v in table.items():
+            out |= present(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k}
+        return out
+
+    text = (CONFIG_DIR / "tracker.toml").read_text()
+    missing = keys(TrackerConfig) - present(tomllib.loads(text)) - {"frame.origin"}
+    assert not missing, f"config/tracker.toml does not show {sorted(missing)}"
+
+
+def test_scenarios_do_not_repeat_the_estimators_defaults() -> None:
+    """A scenario's [filter] says only what differs from the defaults (written once)."""
+    import tomllib
+
+    from mavtrack.config import FilterConfig
+
+    defaults = FilterConfig().model_dump()
+    for path in sorted(CONFIG_DIR.glob("scenario*.toml")):
+        table = tomllib.loads(path.read_text()).get("filter", {})
+        repeated = [k for k, v in table.items() if k != "imm" and defaults.get(k) == v]
+        repeated += [
+            f"imm.{k}" for k, v in table.get("imm", {}).items() if defaults["imm"].get(k) == v
+        ]
+        assert not repeated, f"{path.name} repeats defaults {repeated}"

@@ -7,17 +7,20 @@ sequence, and their estimates are compared, every step, before anything is timed
 
 What is compared with what, fairly:
 
-- The peers run the plain EKF with nominal Q. mavtrack runs its whole ``step`` (predict, gate,
-  update, window push and test, the report) with parameters under which that is the plain EKF:
-  ``fudge_factor = 1`` (a declared maneuver leaves Q nominal) and a window confidence so low
-  that a maneuver is declared after every update, which keeps the outlier gate open (the gate
-  applies only while none is declared). mavtrack does all of its extra work and gets the
-  peers' numbers; the turn at 300 s is then filtered badly by all three alike (nominal Q),
-  which is what makes the comparison sensitive.
+- The peers run the plain EKF with nominal Q. mavtrack runs its whole one-track cycle, the
+  paper's filter's ``predict`` and ``update`` (:class:`mavtrack.filter.PaperFilter`: predict,
+  gate, update, window push and test, the report), with parameters under which that is the
+  plain EKF: ``fudge_factor = 1`` (a declared maneuver leaves Q nominal) and a window
+  confidence so low that a maneuver is declared after every update, which keeps the outlier
+  gate open (the gate applies only while none is declared). mavtrack does all of its extra
+  work and gets the peers' numbers; the turn at 300 s is then filtered badly by all three
+  alike (nominal Q), which is what makes the comparison sensitive.
 - ``mavtrack core`` is the bare ``ekf.predict_relative`` + ``ekf.update``, the same work as a
   peer's predict+update, for reference.
 - FilterPy reuses its F and Q (built once, the step being constant), its best case; mavtrack
-  builds F and Q every step as the service must (the step varies there).
+  builds F and Q every step as the service must (the step varies there). Each library's
+  measurements are made before the timing, in its own form (FilterPy's columns, Stone Soup's
+  ``Detection``s, mavtrack's :class:`~mavtrack.filter.Measurement`).
 - Stone Soup's own ``CartesianToElevationBearingRange`` linearizes by finite differences; over
   the unmodelled turn that drifts from the analytic Jacobian by metres (reported as
   ``stonesoup_finite_difference``), so the timed Stone Soup has the analytic Jacobian (40) as a
@@ -33,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from mavtrack.config import ScenarioConfig, load_scenario
-from mavtrack.filter import FilterParams, start, step
-from mavtrack.filter.batch import initiate
+from mavtrack.filter import FilterParams, Measurement, PaperFilter, range_bearing_elevation
 from mavtrack.filter.ekf import predict_relative, update
+from mavtrack.filter.initiation import initiate_runs
 from mavtrack.filter.models import Array
 
 from .peers import FilterPyRunner, StepInputs, StoneSoupRunner
@@ -61,7 +64,7 @@ def load_config(path: Path | None = None) -> ScenarioConfig:
 
 def scenario_inputs(cfg: ScenarioConfig, seed: int = 1, run: int = 0) -> StepInputs:
     """One run's measurements of the scenario, as every library is given them."""
-    from mavtrack.evaluation.montecarlo import measurement_covariances
+    from mavtrack.scenario_runs import measurement_covariances
     from sim.scenario import monte_carlo
 
     data = monte_carlo(cfg, run + 1, seed)
@@ -78,41 +81,46 @@ def inputs_from(
     times_s: Array, z: Array, r: Array, observer_enu_m: Array, sigma_w_mps2: float
 ) -> StepInputs:
     params = plain_params(sigma_w_mps2)
-    t = times_s.shape[0]
-    k0, x0, p0 = initiate(times_s, z, np.broadcast_to(r, (t, 3, 3)), observer_enu_m, params)
+    first = [range_bearing_elevation(z[k], r) for k in range(min(2, z.shape[0]))]
+    k0, x0, p0 = initiate_runs(times_s, first, observer_enu_m, params)
     displacement = np.vstack([np.zeros((1, 3)), np.diff(observer_enu_m, axis=0)])
     return StepInputs(times_s, z, r, displacement, x0, p0, k0, sigma_w_mps2)
 
 
+def measurements(inputs: StepInputs) -> list[Measurement]:
+    """Every step's measurement as mavtrack takes it (made once, as the peers' are)."""
+    return [range_bearing_elevation(zk, inputs.r) for zk in inputs.z]
+
+
 class MavtrackRunner:
-    """mavtrack's ``step`` (the whole cycle) over the inputs."""
+    """mavtrack's paper filter, ``predict`` + ``update`` (the whole cycle), over the inputs."""
 
     name = "mavtrack"
 
     def __init__(self, inputs: StepInputs) -> None:
         self.inputs = inputs
-        self.params = plain_params(inputs.sigma_w_mps2)
+        self.estimator = PaperFilter(plain_params(inputs.sigma_w_mps2))
         self.dts = inputs.dts
+        self.measurements = measurements(inputs)
 
     def run(self) -> tuple[Array, Array]:
-        inp = self.inputs
+        inp, est = self.inputs, self.estimator
         n = inp.z.shape[0]
         xs, ps = np.full((n, 6), np.nan), np.full((n, 6, 6), np.nan)
-        state = start(inp.x0, inp.p0, self.params)
+        state = est.start(inp.x0, inp.p0)
         for k in inp.steps:
-            state, rep = step(
-                state, self.dts[k], inp.z[k], inp.r, inp.displacement_enu_m[k], self.params
-            )
+            prior = est.predict(state, self.dts[k], inp.displacement_enu_m[k])
+            state, rep = est.update(prior, self.measurements[k])
             if not bool(rep.accepted):
                 raise AssertionError(f"step {k} was gated: the plain-EKF parameters do not hold")
             xs[k], ps[k] = state.x, state.p
         return xs, ps
 
     def time_all(self) -> None:
-        inp, params, dts = self.inputs, self.params, self.dts
-        state = start(inp.x0, inp.p0, params)
+        inp, est, dts, ms = self.inputs, self.estimator, self.dts, self.measurements
+        state = est.start(inp.x0, inp.p0)
         for k in inp.steps:
-            state, _ = step(state, dts[k], inp.z[k], inp.r, inp.displacement_enu_m[k], params)
+            state, _ = est.update(est.predict(state, dts[k], inp.displacement_enu_m[k]), ms[k])
 
 
 class MavtrackCoreRunner:
@@ -124,6 +132,7 @@ class MavtrackCoreRunner:
         self.inputs = inputs
         self.w = inputs.sigma_w_mps2**2
         self.dts = inputs.dts
+        self.measurements = measurements(inputs)
 
     def run(self) -> tuple[Array, Array]:
         inp = self.inputs
@@ -132,17 +141,17 @@ class MavtrackCoreRunner:
         x, p = inp.x0, inp.p0
         for k in inp.steps:
             x_pred, p_pred = predict_relative(x, p, self.dts[k], self.w, inp.displacement_enu_m[k])
-            upd = update(x_pred, p_pred, inp.z[k], inp.r)
+            upd = update(x_pred, p_pred, self.measurements[k])
             x, p = upd.x, upd.p
             xs[k], ps[k] = x, p
         return xs, ps
 
     def time_all(self) -> None:
-        inp, w, dts = self.inputs, self.w, self.dts
+        inp, w, dts, ms = self.inputs, self.w, self.dts, self.measurements
         x, p = inp.x0, inp.p0
         for k in inp.steps:
             x_pred, p_pred = predict_relative(x, p, dts[k], w, inp.displacement_enu_m[k])
-            x, p, *_ = update(x_pred, p_pred, inp.z[k], inp.r)
+            x, p, *_ = update(x_pred, p_pred, ms[k])
 
 
 @dataclass(frozen=True)

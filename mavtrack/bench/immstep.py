@@ -5,10 +5,11 @@ one X(0|0), P(0|0)), the IMM of ``[filter.imm]``'s defaults (cv, right, left), i
 matrix over the scenario's constant step and its stationary start. FilterPy's
 ``IMMEstimator`` mixes, predicts and combines three of its ``ExtendedKalmanFilter``s (each with
 the mode's F and Q, the control input b = -displacement, and figure 1's h, H and wrapped
-bearing residual); mavtrack runs ``imm_step`` for one track, the service's path, with the
-outlier gate kept open (as in figure 1) since FilterPy has none. Their estimates, covariances
-and mode probabilities are compared at every step before anything is timed. Stone Soup has no
-IMM.
+bearing residual); mavtrack runs its IMM's ``predict`` and ``update``
+(:class:`mavtrack.filter.Imm`) for one track, the service's path, with the outlier gate kept
+open (as in figure 1) since FilterPy has none; each library's measurements are made before the
+timing, in its own form. Their estimates, covariances and mode probabilities are compared at
+every step before anything is timed. Stone Soup has no IMM.
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from mavtrack.filter import ImmParams, imm_start, imm_step
+from mavtrack.filter import Imm, ImmParams
 from mavtrack.filter.models import Array
 
-from .filterstep import Agreement, agreement, plain_params
+from .filterstep import Agreement, agreement, measurements, plain_params
 from .peers import (
     StepInputs,
     _filterpy_h_jacobian,
@@ -44,28 +45,29 @@ class MavtrackImmRunner:
     def __init__(self, inputs: StepInputs) -> None:
         self.inputs = inputs
         self.params = imm_params(inputs)
+        self.estimator = Imm(self.params)
         self.dts = inputs.dts
+        self.measurements = measurements(inputs)
 
     def run(self) -> tuple[Array, Array, Array]:
-        inp = self.inputs
+        inp, est = self.inputs, self.estimator
         n = inp.z.shape[0]
         xs, ps = np.full((n, 6), np.nan), np.full((n, 6, 6), np.nan)
         mus = np.full((n, self.params.n_modes), np.nan)
-        state = imm_start(inp.x0, inp.p0, self.params)
+        state = est.start(inp.x0, inp.p0)
         for k in inp.steps:
-            state, rep = imm_step(
-                state, self.dts[k], inp.z[k], inp.r, inp.displacement_enu_m[k], self.params
-            )
+            prior = est.predict(state, self.dts[k], inp.displacement_enu_m[k])
+            state, rep = est.update(prior, self.measurements[k])
             if not bool(rep.accepted):
                 raise AssertionError(f"step {k} was gated: the gate should be open")
             xs[k], ps[k], mus[k] = state.x, state.p, state.mode_probabilities
         return xs, ps, mus
 
     def time_all(self) -> None:
-        inp, params, dts = self.inputs, self.params, self.dts
-        state = imm_start(inp.x0, inp.p0, params)
+        inp, est, dts, ms = self.inputs, self.estimator, self.dts, self.measurements
+        state = est.start(inp.x0, inp.p0)
         for k in inp.steps:
-            state, _ = imm_step(state, dts[k], inp.z[k], inp.r, inp.displacement_enu_m[k], params)
+            state, _ = est.update(est.predict(state, dts[k], inp.displacement_enu_m[k]), ms[k])
 
 
 class FilterPyImmRunner:

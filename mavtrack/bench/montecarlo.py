@@ -1,7 +1,8 @@
 """Figure 2: Monte Carlo, scenario 2's runs through mavtrack's batched path and through peers.
 
-mavtrack filters all runs at once (:func:`mavtrack.filter.batch.run`, covariances not stored,
-as ``mavtrack scenario`` runs it); FilterPy and Stone Soup filter them one after another, one
+mavtrack filters all runs at once (the Monte Carlo driver :func:`mavtrack.filter.run` with the
+paper's filter, :class:`mavtrack.filter.PaperFilter`, covariances not stored, as
+``mavtrack scenario`` runs it); FilterPy and Stone Soup filter them one after another, one
 filter object per run, as their users would. Every run starts from the same X(0|0), P(0|0)
 (mavtrack's two-point start) and all use the plain-EKF parameters of
 :mod:`mavtrack.bench.filterstep`, so the results can be checked to be the same: every
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mavtrack.config import ScenarioConfig
-from mavtrack.filter import run
+from mavtrack.filter import PaperFilter, run
 from mavtrack.filter.models import Array
 
 from .filterstep import Agreement, agreement, inputs_from, plain_params
@@ -58,18 +59,18 @@ def run_monte_carlo(
     seed: int = 1,
     peer_repeats: int | None = None,
 ) -> MonteCarloFigure:
-    from mavtrack.evaluation.montecarlo import measurement_covariances
+    from mavtrack.scenario_runs import measurement_covariances
     from sim.scenario import monte_carlo
 
     data = monte_carlo(cfg, runs, seed)
     r_all = measurement_covariances(data)
-    params = plain_params(cfg.filter.sigma_w_mps2)
+    estimator = PaperFilter(plain_params(cfg.filter.sigma_w_mps2))
     times, z, obs = data.times_s, data.z, data.observer_enu_m
 
     def batched() -> object:
-        return run(times, z, r_all, obs, params, store_covariance=False)
+        return run(estimator, times, z, r_all, obs, store_covariance=False)
 
-    result = run(times, z, r_all, obs, params, store_covariance=True)
+    result = run(estimator, times, z, r_all, obs, store_covariance=True)
     n_fp = runs if filterpy_runs is None else min(runs, filterpy_runs)
     n_ss = min(runs, stonesoup_runs)
     sigma = cfg.filter.sigma_w_mps2

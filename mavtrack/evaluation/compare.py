@@ -1,11 +1,12 @@
 """Every method on the same Monte Carlo runs: convergence, RMSE against the bound, consistency.
 
-``compare(cfg, runs, seed)`` draws the runs once (the same seeds, so the same measurements) and
-filters them with each method, the paper's EKF and the IMM. For each it keeps the
+A :class:`Comparison` holds, for each method run on the same measurements (the composition
+root ``mavtrack.scenario_runs.compare`` draws them once and estimates with each), the
 :class:`ScenarioResult` Table 2 is made of, the average NEES and NIS with their bands, and the
-RMSE over the bound: the posterior Cramer-Rao bound of :mod:`.crb` for the scenario's truth
-(its plant noise; the paper's targets have none, so there it is the deterministic CRB) and,
-for reference, the same bound with the filters' own nominal plant noise ``filter.sigma_w_mps2``.
+bounds its RMSE is set against: the posterior Cramer-Rao bound of :mod:`.crb` for the
+scenario's truth (its plant noise; the paper's targets have none, so there it is the
+deterministic CRB) and, for reference, the same bound with the filters' own nominal plant noise
+``filter.sigma_w_mps2``.
 
 Efficiency is RMSE / bound, averaged over the steps of a phase (before the first maneuver,
 during the maneuvers, after the last), for position and velocity: 1 is the limit; on a straight
@@ -20,16 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from sim.scenario import monte_carlo
-
 from ..config import ScenarioConfig
 from .consistency import Average, Consistency, consistency
 from .convergence import Array
-from .crb import Bound, posterior_crb
-from .montecarlo import ScenarioResult, evaluate, rmse_over_time, run_filter
+from .crb import Bound
+from .montecarlo import ScenarioResult, rmse_over_time
 from .report import fmt_s, format_table, series, to_json
-
-METHODS = ("paper", "imm")
 
 
 @dataclass(frozen=True)
@@ -37,8 +34,21 @@ class MethodRun:
     method: str
     result: ScenarioResult  # with the covariances stored
     consistency: Consistency
-    mode_probabilities: Array | None  # (N, T, M) for the IMM, else None
-    mode_names: tuple[str, ...] = ()  # the IMM's modes, in the order of the probabilities
+
+    @property
+    def mode_probabilities(self) -> Array | None:
+        """(N, T, M) of a multiple-model estimator (the IMM), else None."""
+        return self.result.estimates.mode_probabilities
+
+    @property
+    def mode_names(self) -> tuple[str, ...]:
+        """Its modes, in the order of the probabilities."""
+        return self.result.estimates.mode_names
+
+
+def method_run(method: str, result: ScenarioResult) -> MethodRun:
+    """A method's scored result with its consistency (the result must hold covariances)."""
+    return MethodRun(method, result, consistency(result))
 
 
 @dataclass(frozen=True)
@@ -53,34 +63,16 @@ class Comparison:
     def runs(self) -> int:
         return next(iter(self.methods.values())).result.runs
 
+    @property
+    def maneuver_intervals_s(self) -> tuple[tuple[float, float], ...]:
+        """The true maneuvers, the same for every method (the same runs)."""
+        return next(iter(self.methods.values())).result.truth.maneuver_intervals_s
+
     @functools.cached_property
     def reports(self) -> dict[str, dict[str, Any]]:
         """:func:`method_json` of every method, in the order run, computed once (the text and
         the JSON are both made of it)."""
         return {name: method_json(self, name) for name in self.methods}
-
-
-def compare(
-    cfg: ScenarioConfig, runs: int, seed: int, methods: tuple[str, ...] = METHODS
-) -> Comparison:
-    """Run every method on the same ``runs`` Monte Carlo runs of ``cfg``."""
-    unknown = sorted(set(methods) - set(METHODS))
-    if unknown:
-        raise ValueError(f"unknown method(s) {unknown}: expected some of {list(METHODS)}")
-    data = monte_carlo(cfg, runs, seed)
-    out: dict[str, MethodRun] = {}
-    for method in methods:
-        method_cfg = cfg.model_copy(
-            update={"filter": cfg.filter.model_copy(update={"method": method})}
-        )
-        filtered, modes = run_filter(method_cfg, data, store_covariance=True)
-        names = method_cfg.filter.imm.modes if modes is not None else ()
-        result = evaluate(method_cfg, seed, data, filtered)
-        out[method] = MethodRun(method, result, consistency(result), modes, names)
-    bound = posterior_crb(cfg)
-    same = cfg.filter.sigma_w_mps2 == bound.sigma_w_mps2  # the filters' plant noise is the truth's
-    model_bound = bound if same else posterior_crb(cfg, cfg.filter.sigma_w_mps2)
-    return Comparison(cfg, seed, bound, model_bound, out)
 
 
 def efficiency(result: ScenarioResult, bound: Bound) -> dict[str, dict[str, float | None]]:

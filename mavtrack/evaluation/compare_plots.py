@@ -27,8 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from sim.scenario import target_mover
-
 from .compare import Comparison
 from .montecarlo import rmse_over_time
 from .plots import TURN_SHADE, new_figure, save_figure, write_figures
@@ -40,7 +38,7 @@ _COLORS = {"paper": "tab:blue", "imm": "tab:orange"}
 
 
 def _shade_maneuvers(ax: Any, comp: Comparison, label: bool = True) -> None:
-    for n, (start_s, end_s) in enumerate(target_mover(comp.cfg).maneuver_intervals_s()):
+    for n, (start_s, end_s) in enumerate(comp.maneuver_intervals_s):
         ax.axvspan(
             start_s,
             max(end_s, start_s + 0.5),
@@ -178,7 +176,7 @@ def write_sweep_figure(
             for i, (r, label) in enumerate(zip(runs, labels, strict=True))
         ]  # fmt: skip
         for run, text, color in drawn:
-            t = run.result.data.times_s
+            t = run.result.truth.times_s
             kw = {"color": color, "linestyle": style, "linewidth": 1.0}
             top.semilogy(t, rmse_over_time(run.result)[1], label=text, **kw)
             bottom.semilogy(t, run.consistency.nees.values, **kw)
@@ -208,7 +206,7 @@ def write_sweep_figure(
 
 
 def _same_result(a: Any, b: Any) -> bool:
-    xa, xb = a.result.filtered.x, b.result.filtered.x
+    xa, xb = a.result.estimates.x, b.result.estimates.x
     return bool(xa.shape == xb.shape and np.array_equal(xa, xb, equal_nan=True))
 
 

@@ -64,10 +64,10 @@ def band(dof: int, runs: int, confidence: float = CONFIDENCE) -> tuple[float, fl
 
 def nees(result: ScenarioResult) -> Array:
     """Per run and step (N, T): e^T P^-1 e with the 6-state error; NaN without an estimate."""
-    p = result.filtered.p
+    p = result.estimates.p
     if p is None:
         raise ValueError("NEES needs the covariances: run the filter with store_covariance=True")
-    e = result.filtered.x - result.data.state
+    e = result.estimates.x - result.truth.state
     out = np.full(e.shape[:2], np.nan)
     has = np.isfinite(e).all(axis=-1) & np.isfinite(p).all(axis=(-1, -2))
     solved = np.linalg.solve(p[has], e[has][..., None])[..., 0]
@@ -93,5 +93,5 @@ def consistency(result: ScenarioResult) -> Consistency:
     """Average NEES (6 dof) and NIS (3 dof) against time, with their bands, for one method."""
     return Consistency(
         _average(nees(result), STATE_DIM, result.phases),
-        _average(result.filtered.nis, MEAS_DIM, result.phases),
+        _average(result.estimates.nis, MEAS_DIM, result.phases),
     )

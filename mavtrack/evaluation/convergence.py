@@ -6,6 +6,11 @@ start, or the end of the run). Times are counted from the start of the run, as i
 Steps without an estimate (NaN: before initiation, or an estimate lost on the way to the
 station) say nothing either way: a run converges at the first step that has an estimate within
 tolerance and after which every step that has one stays within it.
+
+Quantities: Table 2's course, speed and elevation, and the vertical speed (the up component of
+the target's velocity, which none of the three shows: a level course and speed hide a climb).
+"total" is Table 2's: the time from which course, speed and elevation all hold, so it can be
+set beside the paper's; the vertical speed is reported on its own row and is not part of it.
 """
 
 from __future__ import annotations
@@ -18,16 +23,23 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-QUANTITIES = ("course", "speed", "elevation")
+TABLE2_QUANTITIES = ("course", "speed", "elevation")  # what Table 2's "total" is made of
+QUANTITIES = (*TABLE2_QUANTITIES, "vertical_speed")
 
 
 @dataclass(frozen=True)
 class Errors:
-    """Absolute errors per run and step: course and elevation in deg, speed in m/s."""
+    """Absolute errors per run and step: course and elevation in deg, speeds in m/s."""
 
     course_deg: Array
     speed_mps: Array
     elevation_deg: Array
+    vertical_speed_mps: Array  # |estimated - true| up component of the target's velocity
+
+    def by_quantity(self) -> dict[str, Array]:
+        """quantity of :data:`QUANTITIES` -> its (N, T) absolute errors."""
+        values = (self.course_deg, self.speed_mps, self.elevation_deg, self.vertical_speed_mps)
+        return dict(zip(QUANTITIES, values, strict=True))
 
 
 def course_deg(vel_enu_mps: Array) -> Array:
@@ -52,7 +64,8 @@ def errors(
     )
     d_speed = np.linalg.norm(est_vel_enu_mps, axis=-1) - np.linalg.norm(true_vel_enu_mps, axis=-1)
     d_elev = elevation_deg(est_rel_enu_m) - elevation_deg(true_rel_enu_m)
-    return Errors(np.abs(d_course), np.abs(d_speed), np.abs(d_elev))
+    d_up = est_vel_enu_mps[..., 2] - true_vel_enu_mps[..., 2]
+    return Errors(np.abs(d_course), np.abs(d_speed), np.abs(d_elev), np.abs(d_up))
 
 
 def convergence_times_s(
@@ -84,14 +97,15 @@ def segment_convergence(
     times_s: Array,
     segment: BoolArray,
 ) -> dict[str, Array]:
-    """Convergence times (N,) for course, speed, elevation, and total (all three at once)."""
-    errors = dict(zip(QUANTITIES, (err.course_deg, err.speed_mps, err.elevation_deg), strict=True))
+    """Convergence times (N,) of every quantity ``tolerances`` names, and "total": Table 2's,
+    course, speed and elevation at once (the vertical speed is not part of it)."""
     out = {
         q: convergence_times_s(e <= tolerances[q], times_s, segment, np.isfinite(e))
-        for q, e in errors.items()
+        for q, e in err.by_quantity().items()
+        if q in tolerances
     }
     # from the latest of the three on, all three hold to the end
-    out["total"] = np.maximum.reduce([out[q] for q in QUANTITIES])
+    out["total"] = np.maximum.reduce([out[q] for q in TABLE2_QUANTITIES])
     return out
 
 

@@ -1,10 +1,10 @@
 """The information limit: the posterior Cramer-Rao bound (PCRB) of a scenario.
 
 Tichavsky, Muravchik and Nehorai's recursion (IEEE TSP 46(5), 1998) for the Fisher information
-``J_k`` of the state at step k, evaluated along the scenario's true trajectory (the noise-free
-truth of :func:`sim.scenario.truth`), with the sensor's R and a white-acceleration plant noise
-``Q = sigma^2 Gamma Gamma^T`` (26)-(30), the form the truth's own plant noise takes
-(:func:`sim.truth.add_velocity_noise`)::
+``J_k`` of the state at step k, evaluated along a true trajectory given as arrays (for a
+scenario, its noise-free truth: the composition root, ``mavtrack.scenario_runs.bound``, draws
+it), with the sensor's R and a white-acceleration plant noise ``Q = sigma^2 Gamma Gamma^T``
+(26)-(30), the form the simulated truth's own plant noise takes::
 
     M_k     = F_k^-T J_k F_k^-1                                     (no plant noise)
     J_k+1|k = M_k - M_k Gamma (W^-1 + Gamma^T M_k Gamma)^-1 Gamma^T M_k     (W = sigma^2 I3)
@@ -29,9 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.scenario import measurement_times_s, truth
-
-from ..config import ScenarioConfig
 from ..filter.models import (
     POS,
     STATE_DIM,
@@ -80,23 +77,26 @@ def true_transition(v_from: Array, v_to: Array, dt_s: float) -> Array:
     return f
 
 
-def posterior_crb(cfg: ScenarioConfig, sigma_w_mps2: float | None = None) -> Bound:
-    """The PCRB along the scenario's true trajectory.
+def posterior_crb(
+    times_s: Array,
+    target_vel_enu_mps: Array,
+    relative_enu_m: Array,
+    sensor_sigmas: tuple[float, float, float],
+    sigma_w_mps2: float,
+) -> Bound:
+    """The PCRB along one true trajectory.
 
-    ``sigma_w_mps2``: the plant noise (1 sigma, per axis); by default the truth's own,
-    ``target.velocity_noise_mps2``.
+    times_s (T,) the measurement times; target_vel_enu_mps (T, 3) the target's true velocity
+    and relative_enu_m (T, 3) its true position relative to the observer at those times (the
+    observer's own motion is a known input: it carries no information); sensor_sigmas: the
+    sensor's 1-sigma (range_m, bearing_rad, elevation_rad); sigma_w_mps2: the plant noise
+    (1 sigma, per axis), 0 for the deterministic CRB.
     """
-    sigma = cfg.target.velocity_noise_mps2 if sigma_w_mps2 is None else float(sigma_w_mps2)
-    times = measurement_times_s(cfg)
-    tr = truth(cfg)
-    v = tr.target.velocity_enu_mps
-    x = np.concatenate([v, tr.relative_enu_m], axis=-1)
-    s = cfg.sensor
-    r_inv = np.linalg.inv(
-        measurement_noise(
-            s.range_sigma_m, np.radians(s.bearing_sigma_deg), np.radians(s.elevation_sigma_deg)
-        )
-    )
+    sigma = float(sigma_w_mps2)
+    times = times_s
+    v = target_vel_enu_mps
+    x = np.concatenate([v, relative_enu_m], axis=-1)
+    r_inv = np.linalg.inv(measurement_noise(*sensor_sigmas))
     h = measurement_jacobian(x)
     info = np.swapaxes(h, -1, -2) @ r_inv @ h  # (T, 6, 6): H^T R^-1 H per step
     cov = np.full((times.size, STATE_DIM, STATE_DIM), np.nan)

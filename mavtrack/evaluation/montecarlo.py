@@ -1,4 +1,9 @@
-"""Monte Carlo runs of a scenario through the batched filter, and what they measure."""
+"""Estimates scored against truth: what N Monte Carlo runs (or a station's one run) measure.
+
+Plain arrays in (:class:`.truth.ScenarioTruth`, :class:`.estimates.Estimates`), a
+:class:`ScenarioResult` out. Who drew the truth and who produced the estimates is the
+composition root's business (``mavtrack.scenario_runs``, the guidance station's scoring).
+"""
 
 from __future__ import annotations
 
@@ -6,104 +11,83 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.scenario import MonteCarloData, monte_carlo, target_mover
-
-from ..config import ScenarioConfig
-from ..filter import BatchResult, run, run_imm
+from ..config import EvaluationConfig, ScenarioConfig
 from .convergence import Array, BoolArray, Errors, errors, segment_convergence
+from .estimates import Estimates
+from .phases import maneuver_phases, masks
+from .truth import ScenarioTruth
 
 
 @dataclass(frozen=True)
 class ScenarioResult:
     cfg: ScenarioConfig
     seed: int
-    data: MonteCarloData
-    filtered: BatchResult
+    truth: ScenarioTruth
+    estimates: Estimates
     errors: Errors
     segments: dict[str, BoolArray]  # "before"/"after" -> (T,) mask (Table 2's segments)
-    phases: dict[str, BoolArray]  # "before"/"during"/"after" the turn -> (T,) mask
+    phases: dict[str, BoolArray]  # "before"/"during"/"after" the maneuvers -> (T,) mask
+    maneuver_phases: dict[str, BoolArray]  # "maneuver_k"/"after_k" -> (T,) mask, k from 1
     convergence: dict[str, dict[str, Array]]  # segment -> quantity -> (N,) times, inf = never
 
     @property
     def runs(self) -> int:
-        return int(self.data.z.shape[0])
+        return self.estimates.runs
+
+    @property
+    def tolerances(self) -> dict[str, float]:
+        return tolerances(self.cfg.evaluation)
 
 
-def measurement_covariances(data: MonteCarloData) -> Array:
-    """R for every run and step from the sensor's 1-sigma values."""
-    r: Array = np.broadcast_to(np.diag(data.sigmas**2), (*data.z.shape[:2], 3, 3))
-    return r
-
-
-def masks(cfg: ScenarioConfig, times_s: Array) -> tuple[dict[str, BoolArray], dict[str, BoolArray]]:
-    turn = target_mover(cfg).turn_interval_s()
-    if turn is None:
-        everything = np.ones(times_s.shape, dtype=bool)
-        return {"before": everything}, {"before": everything}
-    start_s, end_s = turn
-    before = times_s < start_s
-    segments = {"before": before, "after": ~before}
-    phases = {"before": before, "during": ~before & (times_s < end_s), "after": times_s >= end_s}
-    return segments, phases
-
-
-def run_scenario(
-    cfg: ScenarioConfig, runs: int, seed: int, store_covariance: bool = False
-) -> ScenarioResult:
-    data = monte_carlo(cfg, runs, seed)
-    filtered, _ = run_filter(cfg, data, store_covariance)
-    return evaluate(cfg, seed, data, filtered)
-
-
-def run_filter(
-    cfg: ScenarioConfig, data: MonteCarloData, store_covariance: bool = False
-) -> tuple[BatchResult, Array | None]:
-    """The batched filter of ``cfg.filter.method`` ("paper" or "imm") over the data, and the
-    IMM's mode probabilities (N, T, M) (None for the paper's filter)."""
-    args = (data.times_s, data.z, measurement_covariances(data), data.observer_enu_m)
-    if cfg.filter.method == "imm":
-        imm = run_imm(*args, cfg.filter.imm_params(), store_covariance=store_covariance)
-        return imm.batch, imm.mode_probabilities
-    return run(*args, cfg.filter.params(), store_covariance=store_covariance), None
-
-
-def evaluate(
-    cfg: ScenarioConfig, seed: int, data: MonteCarloData, filtered: BatchResult
-) -> ScenarioResult:
-    """Score estimates (from the batch filter, or received by the station) against truth."""
-    err = errors(
-        filtered.x[..., :3],
-        filtered.x[..., 3:],
-        data.target_vel_enu_mps,
-        data.relative_enu_m,
-    )
-    ev = cfg.evaluation
-    tol = {
+def tolerances(ev: EvaluationConfig) -> dict[str, float]:
+    """The acceptance tolerance of every quantity (deg for angles, m/s for speeds)."""
+    return {
         "course": ev.course_tolerance_deg,
         "speed": ev.speed_tolerance_mps,
         "elevation": ev.elevation_tolerance_deg,
+        "vertical_speed": ev.vertical_speed_tolerance_mps,
     }
-    segments, phases = masks(cfg, data.times_s)
-    conv = {name: segment_convergence(err, tol, data.times_s, m) for name, m in segments.items()}
-    return ScenarioResult(cfg, seed, data, filtered, err, segments, phases, conv)
+
+
+def evaluate(
+    cfg: ScenarioConfig, seed: int, truth: ScenarioTruth, estimates: Estimates
+) -> ScenarioResult:
+    """Score estimates (of the Monte Carlo runs, or received by the station) against truth."""
+    if estimates.x.shape[:2] != truth.target_vel_enu_mps.shape[:2]:
+        raise ValueError(
+            f"estimates of {estimates.x.shape[:2]} (runs, steps) against a truth of "
+            f"{truth.target_vel_enu_mps.shape[:2]}"
+        )
+    err = errors(
+        estimates.x[..., :3],
+        estimates.x[..., 3:],
+        truth.target_vel_enu_mps,
+        truth.relative_enu_m,
+    )
+    tol = tolerances(cfg.evaluation)
+    segments, phases = masks(truth.maneuver_intervals_s, truth.times_s)
+    per_maneuver = maneuver_phases(truth.maneuver_intervals_s, truth.times_s)
+    conv = {name: segment_convergence(err, tol, truth.times_s, m) for name, m in segments.items()}
+    return ScenarioResult(cfg, seed, truth, estimates, err, segments, phases, per_maneuver, conv)
 
 
 def rmse_over_time(result: ScenarioResult) -> tuple[Array, Array]:
     """Position (m) and velocity (m/s) RMSE over runs per step; NaN before the first estimate."""
-    e = result.filtered.x - result.data.state
+    e = result.estimates.x - result.truth.state
     pos = np.sqrt(np.mean(np.sum(e[..., 3:] ** 2, axis=-1), axis=0))
     vel = np.sqrt(np.mean(np.sum(e[..., :3] ** 2, axis=-1), axis=0))
     return pos, vel
 
 
 def detection_delays_s(result: ScenarioResult) -> Array:
-    """Per run, seconds from the turn's start to the first step flagged at or after it."""
+    """Per run, seconds from the first maneuver's start to the first step flagged at or after
+    it."""
     phases = result.phases
     if "during" not in phases:
         return np.full(result.runs, np.inf)
     after_start = ~phases["before"]
-    t = result.data.times_s
-    flags = result.filtered.maneuver & after_start
+    t = result.truth.times_s
+    flags = result.estimates.maneuver & after_start
     any_flag = flags.any(axis=1)
     t0 = t[after_start][0]
     return np.where(any_flag, t[np.argmax(flags, axis=1)] - t0, np.inf)

@@ -31,8 +31,6 @@ from typing import Any
 
 import numpy as np
 
-from sim.scenario import target_mover
-
 from .convergence import Array, BoolArray, course_deg, elevation_deg
 from .montecarlo import ScenarioResult, rmse_over_time
 
@@ -98,13 +96,14 @@ def write_figures(result: ScenarioResult, outdir: Path, run_index: int = 0) -> l
     _figure_class()  # fail early without matplotlib
     if not 0 <= run_index < result.runs:
         raise IndexError(f"run_index {run_index} is outside 0..{result.runs - 1}")
-    x = result.filtered.x
+    x = result.estimates.x
+    intervals = result.truth.maneuver_intervals_s
     run = _Run(
         result=result,
         index=run_index,
-        times_s=result.data.times_s,
+        times_s=result.truth.times_s,
         has_estimate=np.asarray(np.isfinite(x).all(axis=(0, 2))),
-        turn_s=target_mover(result.cfg).turn_interval_s(),
+        turn_s=(min(a for a, _ in intervals), max(b for _, b in intervals)) if intervals else None,
     )
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -210,10 +209,10 @@ def _wrap_deg(angle_deg: Array) -> Array:
 
 
 def _paths(fig: Any, run: _Run) -> None:
-    d, i = run.result.data, run.index
+    d, i = run.result.truth, run.index
     observer_km = d.observer_enu_m[i] / 1000.0
     target_km = d.target_enu_m[i] / 1000.0
-    estimate_km = (d.observer_enu_m[i] + run.result.filtered.x[i, :, 3:]) / 1000.0
+    estimate_km = (d.observer_enu_m[i] + run.result.estimates.x[i, :, 3:]) / 1000.0
     ax = fig.subplots()
     ax.plot(target_km[:, 0], target_km[:, 1], **_TRUTH | {"label": "target, truth"})
     ax.plot(estimate_km[:, 0], estimate_km[:, 1], **_ESTIMATE | {"label": "target, estimate"})
@@ -237,8 +236,8 @@ def _paths(fig: Any, run: _Run) -> None:
 
 def _speed(fig: Any, run: _Run) -> None:
     r = run.result
-    truth = np.linalg.norm(r.data.target_vel_enu_mps, axis=-1)
-    estimate = np.linalg.norm(r.filtered.x[..., :3], axis=-1)
+    truth = np.linalg.norm(r.truth.target_vel_enu_mps, axis=-1)
+    estimate = np.linalg.norm(r.estimates.x[..., :3], axis=-1)
     tol = r.cfg.evaluation.speed_tolerance_mps
     _value_and_error(fig, run, truth, estimate, estimate - truth, "speed", "m/s", tol)
     fig.axes[0].set_title("target speed (Fig. 5)")
@@ -246,8 +245,8 @@ def _speed(fig: Any, run: _Run) -> None:
 
 def _course(fig: Any, run: _Run) -> None:
     r = run.result
-    truth = np.degrees(np.unwrap(np.radians(course_deg(r.data.target_vel_enu_mps)), axis=-1))
-    error = _wrap_deg(course_deg(r.filtered.x[..., :3]) - truth)
+    truth = np.degrees(np.unwrap(np.radians(course_deg(r.truth.target_vel_enu_mps)), axis=-1))
+    error = _wrap_deg(course_deg(r.estimates.x[..., :3]) - truth)
     # the estimate drawn within 180 deg of the (continuous) truth: no jumps across north
     estimate = truth + error
     tol = r.cfg.evaluation.course_tolerance_deg
@@ -258,8 +257,8 @@ def _course(fig: Any, run: _Run) -> None:
 
 def _elevation(fig: Any, run: _Run) -> None:
     r = run.result
-    truth = elevation_deg(r.data.relative_enu_m)
-    estimate = elevation_deg(r.filtered.x[..., 3:])
+    truth = elevation_deg(r.truth.relative_enu_m)
+    estimate = elevation_deg(r.estimates.x[..., 3:])
     tol = r.cfg.evaluation.elevation_tolerance_deg
     _value_and_error(fig, run, truth, estimate, estimate - truth, "elevation", "deg", tol)
     fig.axes[0].set_title("line-of-sight elevation above the observer's horizontal (Fig. 7)")
@@ -269,7 +268,7 @@ def _maneuver(fig: Any, run: _Run) -> None:
     r, t, i = run.result, run.times_s, run.index
     params = r.cfg.filter.params()
     c = float(params.thresholds[-1])
-    flags = r.filtered.maneuver
+    flags = r.estimates.maneuver
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[3, 2])
     _mark_turn(top, run)
     for n, (start_s, end_s) in enumerate(_flagged_spans_s(t, flags[i])):
@@ -282,7 +281,7 @@ def _maneuver(fig: Any, run: _Run) -> None:
             label="maneuver declared" if n == 0 else None,
         )
     top.semilogy(
-        t, r.filtered.statistic[i], color="tab:blue", linewidth=1.0, label="window statistic d"
+        t, r.estimates.statistic[i], color="tab:blue", linewidth=1.0, label="window statistic d"
     )
     top.axhline(
         c,

@@ -1,15 +1,25 @@
 """Table 2 side by side with the paper: as text for people and as JSON for tools.
 
-The JSON shape (stable, read by other tools)::
+The JSON shape (stable, read by other tools; keys are only ever added)::
 
     {"scenario": str, "runs": int, "seed": int,
-     "convergence": {"before"|"after": {"course"|"speed"|"elevation"|"total":
+     "convergence": {"before"|"after": {"course"|"speed"|"elevation"|"total"|"vertical_speed":
          {"median_s": float|null, "p10_s": ..., "p90_s": ..., "converged_fraction": float,
           "paper_s": float|null}}},
      "rmse": {"time_s": [...], "position_m": [...], "velocity_mps": [...],
               "mean": {"before"|"during"|"after": {"position_m": float, "velocity_mps": float}}},
      "maneuver_flags": {"before"|"during"|"after": float|null (share of steps flagged),
-                        "detection_delay_s": {"median_s", "p10_s", "p90_s", "converged_fraction"}}}
+                        "detection_delay_s": {"median_s", "p10_s", "p90_s", "converged_fraction"}},
+     "tolerances": {QUANTITY: float},
+     "maneuver_intervals_s": [[start_s, end_s], ...] (maneuver_1, maneuver_2, ...),
+     "within_tolerance": {PHASE: {QUANTITY: float|null (share of estimated steps)}},
+     "error_percentiles": {PHASE: {QUANTITY: {"p50": float|null, "p90": ..., "p99": ...}}}}
+
+QUANTITY is course (deg), speed (m/s), elevation (deg) or vertical_speed (m/s); "total" is
+Table 2's (course, speed and elevation at once: the vertical speed is on its own row). PHASE is
+before, during, after (as in "rmse") and then maneuver_1, after_1, maneuver_2, ... (see
+:mod:`.phases`); the last two keys pool every run and estimated step of the phase
+(:mod:`.accuracy`).
 """
 
 from __future__ import annotations
@@ -20,10 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from .convergence import QUANTITIES, Array, summarize
+from .accuracy import error_percentiles, within_share
+from .convergence import TABLE2_QUANTITIES, Array, summarize
 from .montecarlo import ScenarioResult, detection_delays_s, rmse_over_time
+from .phases import merged
 
-ROWS = (*QUANTITIES, "total")
+ROWS = (*TABLE2_QUANTITIES, "total", "vertical_speed")
 
 
 def _finite_or_none(v: float) -> float | None:
@@ -45,7 +57,7 @@ def to_json(result: ScenarioResult) -> dict[str, Any]:
             for q in ROWS
         }
     pos, vel = rmse_over_time(result)
-    t = result.data.times_s
+    t = result.truth.times_s
     mean = {
         phase: {
             "position_m": _finite_or_none(float(np.nanmean(pos[m])))
@@ -58,10 +70,12 @@ def to_json(result: ScenarioResult) -> dict[str, Any]:
         for phase, m in result.phases.items()
     }
     flags: dict[str, Any] = {  # None for a phase with no step (a run that ends in the turn)
-        phase: float(np.mean(result.filtered.maneuver[:, m])) if m.any() else None
+        phase: float(np.mean(result.estimates.maneuver[:, m])) if m.any() else None
         for phase, m in result.phases.items()
     }
     flags["detection_delay_s"] = asdict(summarize(detection_delays_s(result)))
+    all_phases = {**result.phases, **result.maneuver_phases}
+    errors, tol = result.errors.by_quantity(), result.tolerances
     return {
         "scenario": result.cfg.name,
         "runs": result.runs,
@@ -74,6 +88,16 @@ def to_json(result: ScenarioResult) -> dict[str, Any]:
             "mean": mean,
         },
         "maneuver_flags": flags,
+        "tolerances": tol,
+        "maneuver_intervals_s": [list(m) for m in merged(result.truth.maneuver_intervals_s)],
+        "within_tolerance": {
+            phase: {q: within_share(e, tol[q], m) for q, e in errors.items()}
+            for phase, m in all_phases.items()
+        },
+        "error_percentiles": {
+            phase: {q: error_percentiles(e, m) for q, e in errors.items()}
+            for phase, m in all_phases.items()
+        },
     }
 
 
@@ -89,14 +113,14 @@ def format_table(report: dict[str, Any]) -> str:
         + (f"{report['runs']} Monte Carlo runs" if report["runs"] > 1 else "1 run")
         + f", seed {report['seed']}",
         "convergence time (s from the start of the run): median [p10, p90], share converged",
-        f"{'segment':<8} {'quantity':<10} {'median':>7} {'p10':>7} {'p90':>7} "
+        f"{'segment':<8} {'quantity':<14} {'median':>7} {'p10':>7} {'p90':>7} "
         f"{'conv.':>6} {'paper':>6}",
     ]
     for seg, rows in report["convergence"].items():
         for q, s in rows.items():
             paper = "-" if s["paper_s"] is None else f"{s['paper_s']:.0f}"
             lines.append(
-                f"{seg:<8} {q:<10} {fmt_s(s['median_s']):>7} {fmt_s(s['p10_s']):>7} "
+                f"{seg:<8} {q:<14} {fmt_s(s['median_s']):>7} {fmt_s(s['p10_s']):>7} "
                 f"{fmt_s(s['p90_s']):>7} {s['converged_fraction']:>6.0%} {paper:>6}"
             )
     lines.append("mean RMSE over the phase: position (m), velocity (m/s); share of steps flagged")
@@ -113,4 +137,37 @@ def format_table(report: dict[str, Any]) -> str:
             f"p10 {fmt_s(delay['p10_s'])}, p90 {fmt_s(delay['p90_s'])}) "
             f"in {delay['converged_fraction']:.0%} of runs"
         )
-    return "\n".join(lines)
+    return "\n".join(lines + accuracy_lines(report))
+
+
+_UNITS = {"course": "deg", "speed": "m/s", "elevation": "deg", "vertical_speed": "m/s"}
+_CELL = 22
+
+
+def _num(v: float) -> str:
+    return f"{v:.0f}" if v >= 100 else f"{v:.1f}" if v >= 10 else f"{v:.2f}"
+
+
+def _cell(share: float | None, pct: dict[str, float | None]) -> str:
+    if share is None or None in pct.values():
+        return "-"
+    return f"{share:.0%} " + "/".join(_num(v) for v in pct.values() if v is not None)
+
+
+def accuracy_lines(report: dict[str, Any]) -> list[str]:
+    """Per phase and quantity: the share of estimated steps within tolerance, then the
+    absolute error's p50/p90/p99 (none for a report without them)."""
+    within, pct = report.get("within_tolerance"), report.get("error_percentiles")
+    if not within or pct is None:
+        return []
+    tol = report["tolerances"]
+    quantities = list(next(iter(within.values())))
+    heads = [f"{q} ({tol[q]:g} {_UNITS.get(q, '')})" for q in quantities]
+    lines = [
+        "share of estimated steps within tolerance, then the error's p50/p90/p99 (runs pooled)",
+        f"{'phase':<12}" + "".join(f"{h:<{_CELL}}" for h in heads).rstrip(),
+    ]
+    for phase, shares in within.items():
+        cells = "".join(f"{_cell(shares[q], pct[phase][q]):<{_CELL}}" for q in quantities)
+        lines.append(f"{phase:<12}{cells}".rstrip())
+    return lines

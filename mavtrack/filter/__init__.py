@@ -1,10 +1,23 @@
-"""Pure math of the paper's EKF: numpy and scipy only, no I/O, no clock, no project imports."""
+"""Pure math of the estimators: numpy and scipy only, no I/O, no clock, no project imports.
 
-from .batch import BatchResult, run
+One interface (:mod:`.estimator`): ``start``, ``predict``, ``update``, and the :class:`Report`
+of what was decided, implemented by the paper's filter (:class:`PaperFilter`), the IMM
+(:class:`Imm`) and the variable-structure IMM (:class:`Vsimm`); measurement models
+(:mod:`.measurement`) apart from them; one Monte Carlo driver (:func:`run`).
+"""
+
 from .ekf import Update, predict, update
-from .imm import MODES, ImmParams, ImmReport, ImmState, imm_predict, imm_start, imm_step
-from .imm_batch import ImmBatchResult, run_imm
+from .estimator import Estimator, EstimatorState, Report
+from .imm import Imm, ImmState
+from .imm_params import MODES, ImmParams
 from .maneuver import Window, window_thresholds
+from .measurement import (
+    Measurement,
+    RangeBearingElevation,
+    RelativePosition,
+    range_bearing_elevation,
+    relative_position,
+)
 from .models import (
     measure,
     measurement_jacobian,
@@ -15,35 +28,40 @@ from .models import (
     transition_matrix,
     wrap_angle_rad,
 )
+from .monte_carlo import Run, run
+from .paper import FilterState, PaperFilter
 from .params import FilterParams
-from .step import FilterState, StepReport, start, step
+from .vsimm import Vsimm, VsimmState
 
 __all__ = [
     "MODES",
-    "BatchResult",
+    "Estimator",
+    "EstimatorState",
     "FilterParams",
     "FilterState",
-    "ImmBatchResult",
+    "Imm",
     "ImmParams",
-    "ImmReport",
     "ImmState",
-    "StepReport",
+    "Measurement",
+    "PaperFilter",
+    "RangeBearingElevation",
+    "RelativePosition",
+    "Report",
+    "Run",
     "Update",
+    "Vsimm",
+    "VsimmState",
     "Window",
-    "imm_predict",
-    "imm_start",
-    "imm_step",
     "measure",
     "measurement_jacobian",
     "measurement_noise",
     "observer_control",
     "predict",
     "process_noise",
+    "range_bearing_elevation",
+    "relative_position",
     "relative_position_from_measurement",
     "run",
-    "run_imm",
-    "start",
-    "step",
     "transition_matrix",
     "update",
     "window_thresholds",

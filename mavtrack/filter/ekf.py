@@ -14,18 +14,18 @@ the same equations and agree to rounding (tests/filter/test_one_track_path.py).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
-from .models import (
-    MIN_HORIZONTAL_RANGE_M,
-    STATE_DIM,
-    Array,
-    innovation,
-    sensor_model,
+from .linalg import (
+    inverse_symmetric_3x3,
+    inverse_symmetric_3x3_one,
+    quadratic_form_3,
+    symmetrize,
 )
+from .measurement import Measurement
+from .models import STATE_DIM, Array
 
 _EYE6 = np.eye(STATE_DIM)
 _EYE6.setflags(write=False)
@@ -37,13 +37,6 @@ _Q_FLAT_INDEX = np.array(
         for i, j in ((rows + k, cols + k) for k in range(3))
     ]
 )
-_TWO_PI = 2.0 * math.pi
-
-
-def symmetrize(p: Array) -> Array:
-    """(P + P^T) / 2: removes the asymmetry that rounding leaves."""
-    sym: Array = 0.5 * (p + np.swapaxes(p, -1, -2))
-    return sym
 
 
 def predict(x: Array, p: Array, f: Array, q: Array, u: Array | None = None) -> tuple[Array, Array]:
@@ -106,23 +99,6 @@ def _predict_relative_one(
     return x_pred, 0.5 * (p_pred + p_pred.T)
 
 
-def inverse_symmetric_3x3(s: Array) -> Array:
-    """S^-1 of a symmetric 3x3 matrix (or a stack (..., 3, 3)) by its cofactors.
-
-    The adjugate over the determinant, from S's upper triangle: exactly symmetric, and on a
-    stack of a thousand about ten times faster than ``np.linalg.solve``, which loops a LAPACK
-    call per matrix. S = H P H^T + R is positive definite, so the determinant is positive.
-    """
-    a, b, c = s[..., 0, 0], s[..., 0, 1], s[..., 0, 2]
-    d, e, f = s[..., 1, 1], s[..., 1, 2], s[..., 2, 2]
-    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
-    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
-    inv_det = 1.0 / (a * c00 + b * c01 + c * c02)
-    cof = np.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22], axis=-1)
-    out: Array = cof.reshape((*s.shape[:-2], 3, 3)) * np.asarray(inv_det)[..., None, None]
-    return out
-
-
 class Update(NamedTuple):
     """The posterior of a measurement update and the quantities that judge it."""
 
@@ -133,23 +109,20 @@ class Update(NamedTuple):
     nis: Array  # nu^T S^-1 nu (49): chi-square, 3 dof, when the filter is consistent
 
 
-def update(
-    x_pred: Array, p_pred: Array, z: Array, r: Array, sensor_rotation: Array | None = None
-) -> Update:
+def update(x_pred: Array, p_pred: Array, measurement: Measurement) -> Update:
     """Measurement update (44)-(46) with the Jacobian evaluated at the prediction.
 
     G = P H^T S^-1 with S = H P H^T + R (44, whose printed Phi^T is H^T);
     x = x_pred + G nu (45); P = (I - G H) P (I - G H)^T + G R G^T (46, in Joseph form, which
     stays symmetric positive definite where the short form (I - G H) P loses it to rounding).
-    ``sensor_rotation`` turns the state's frame into the sensor's (see ``sensor_model``).
-    H = [0 | H_R]: the measurement does not depend on the velocity, so only P's position
-    columns enter P H^T.
+    The model (:mod:`.measurement`) gives h(x) and H = [0 | H_R]: no measurement depends on the
+    velocity, so only P's position columns enter P H^T.
     """
     if x_pred.ndim == 1:
-        return _update_one(x_pred, p_pred, z, r, sensor_rotation)
-    z_pred, h = sensor_model(x_pred, sensor_rotation)
-    nu = innovation(z, z_pred)
-    h_pos = np.ascontiguousarray(h[..., 3:])
+        return _update_one(x_pred, p_pred, measurement)
+    z, r, model = measurement
+    z_pred, h_pos = model.linearize(x_pred)
+    nu = model.residual(z, z_pred)
     ph_t = p_pred[..., 3:] @ np.ascontiguousarray(np.swapaxes(h_pos, -1, -2))  # P H^T
     s = symmetrize(h_pos @ ph_t[..., 3:, :] + r)
     s_inv = inverse_symmetric_3x3(s)  # S is 3x3: the adjugate, not a LAPACK call per matrix
@@ -167,55 +140,22 @@ def update(
     return Update(x_post, p_post, nu, s, np.asarray(nis, dtype=np.float64))
 
 
-def _update_one(x_pred: Array, p_pred: Array, z: Array, r: Array, rotation: Array | None) -> Update:
-    """:func:`update` for one track: the same arithmetic, with plain floats for the 3-vectors.
-
-    h and H (35)-(40) as in :func:`mavtrack.filter.models.sensor_model`, S^-1 as in
-    :func:`inverse_symmetric_3x3`, the 6x6 products with ``ndarray.dot``.
-    """
-    rx, ry, rz = x_pred[3:].tolist()
-    if rotation is None:
-        sx, sy, sz = rx, ry, rz
-    else:
-        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = rotation.tolist()
-        sx = c00 * rx + c01 * ry + c02 * rz
-        sy = c10 * rx + c11 * ry + c12 * rz
-        sz = c20 * rx + c21 * ry + c22 * rz
-    # h(x) (35)-(37) in the sensor's frame
-    rxy = math.hypot(sx, sy)
-    z_range = math.sqrt(rxy * rxy + sz * sz)
-    z_bearing = math.atan2(sx, sy)
-    z_elevation = math.atan2(sz, rxy)
-    # H (40), evaluated at the horizontal distance floored as measurement_jacobian does
-    hxy = max(rxy, MIN_HORIZONTAL_RANGE_M)
-    hxy2 = hxy * hxy
-    r2 = hxy2 + sz * sz
-    rr = math.sqrt(r2)
-    jac = [
-        [sx / rr, sy / rr, sz / rr],
-        [sy / hxy2, -sx / hxy2, 0.0],
-        [-sx * sz / (r2 * hxy), -sy * sz / (r2 * hxy), hxy / r2],
-    ]
-    h_pos = np.array(jac) if rotation is None else np.array(jac).dot(rotation)
+def _update_one(x_pred: Array, p_pred: Array, measurement: Measurement) -> Update:
+    """:func:`update` for one track: the same arithmetic, with plain floats for the 3-vectors
+    (the model's ``linearize_one``) and S^-1 (:func:`.linalg.inverse_symmetric_3x3_one`), the
+    6x6 products with ``ndarray.dot``."""
+    z, r, model = measurement
+    z_pred, h_pos = model.linearize_one(x_pred)
     ph_t = p_pred[:, 3:].dot(h_pos.T)  # P H^T (6, 3)
     s = h_pos.dot(ph_t[3:]) + r
     (a, b0, c0), (b1, d, e0), (c1, e1, f) = s.tolist()
     b, c, e = 0.5 * (b0 + b1), 0.5 * (c0 + c1), 0.5 * (e0 + e1)  # symmetrize
-    i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
-    i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
-    inv_det = 1.0 / (a * i00 + b * i01 + c * i02)
-    i00, i01, i02 = i00 * inv_det, i01 * inv_det, i02 * inv_det
-    i11, i12, i22 = i11 * inv_det, i12 * inv_det, i22 * inv_det
+    inv = inverse_symmetric_3x3_one(a, b, c, d, e, f)
+    i00, i01, i02, i11, i12, i22 = inv
     s_inv = np.array([[i00, i01, i02], [i01, i11, i12], [i02, i12, i22]])
     z0, z1, z2 = z.tolist()
-    nu0 = z0 - z_range
-    nu1 = math.pi - (math.pi - (z1 - z_bearing)) % _TWO_PI  # wrapped into (-pi, pi] (50)
-    nu2 = z2 - z_elevation
-    nis = (
-        nu0 * (i00 * nu0 + i01 * nu1 + i02 * nu2)
-        + nu1 * (i01 * nu0 + i11 * nu1 + i12 * nu2)
-        + nu2 * (i02 * nu0 + i12 * nu1 + i22 * nu2)
-    )
+    nu0, nu1, nu2 = model.residual_one((z0, z1, z2), z_pred)
+    nis = quadratic_form_3(inv, nu0, nu1, nu2)
     nu = np.array([nu0, nu1, nu2])
     gain = ph_t.dot(s_inv)
     x_post = x_pred + gain.dot(nu)

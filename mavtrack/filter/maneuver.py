@@ -52,15 +52,16 @@ def push(state: Window, nis: Array) -> Window:
     return Window(values, filled)
 
 
-def push_one(state: Window, nis: float, thresholds: Array) -> tuple[Window, float, bool]:
-    """:func:`push`, :func:`statistic` and :func:`declared` for one track, in Python scalars
-    (numpy's per-call overhead on 0-d arrays would be most of a one-track step's time)."""
+def push_one(state: Window, nis: float, thresholds: Array) -> tuple[Window, float, bool, float]:
+    """:func:`push`, :func:`statistic`, :func:`declared` and :func:`test_ratio` for one track,
+    in Python scalars (numpy's per-call overhead on 0-d arrays would be most of a one-track
+    step's time)."""
     size = state.values.shape[-1]
     values = [*state.values.tolist()[1:], nis]
     filled = min(int(state.filled) + 1, size)
     total = sum(values)  # in order, as np.sum adds so few values
-    flag = total >= float(thresholds[max(filled, 1) - 1])
-    return Window(np.array(values), np.array(filled, dtype=np.int64)), total, flag
+    c = float(thresholds[max(filled, 1) - 1])
+    return Window(np.array(values), np.array(filled, dtype=np.int64)), total, total >= c, total / c
 
 
 def statistic(state: Window) -> Array:
@@ -72,3 +73,9 @@ def declared(state: Window, thresholds: Array) -> BoolArray:
     """True where ``d >= c`` for the degrees of freedom the window holds."""
     c = thresholds[np.maximum(state.filled, 1) - 1]
     return np.asarray((statistic(state) >= c) & (state.filled > 0))
+
+
+def threshold_ratio(state: Window, thresholds: Array) -> Array:
+    """d / c: at or above 1 the test declares (PX4's test ratio); 0 for an empty window."""
+    c = thresholds[np.maximum(state.filled, 1) - 1]
+    return np.asarray(np.where(state.filled > 0, statistic(state) / c, 0.0), dtype=np.float64)

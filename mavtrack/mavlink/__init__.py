@@ -24,11 +24,11 @@ from mavtrack.mavlink.messages import (
     TRACK_ESTIMATE,
     TRACK_ESTIMATE_ID,
     MeasurementFlags,
-    TrackStatus,
     target_measurement,
     track_estimate,
 )
 from mavtrack.mavlink.tlog import TlogDefect, TlogReader, TlogRecord, TlogWriter
+from mavtrack.track_status import TrackStatus
 
 __all__ = [
     "MAVLINK2_MAGIC",

@@ -14,6 +14,7 @@ from typing import Final
 
 from mavtrack.mavlink.codec import Message
 from mavtrack.mavlink.generated import mavtrack as dialect
+from mavtrack.track_status import TrackStatus
 
 TARGET_MEASUREMENT_ID: Final = 52100
 TRACK_ESTIMATE_ID: Final = 52101
@@ -28,15 +29,6 @@ class MeasurementFlags(enum.IntFlag):
     """MAVTRACK_MEASUREMENT_FLAGS (bitmask)."""
 
     SIMULATED = 1
-
-
-class TrackStatus(enum.IntEnum):
-    """MAVTRACK_TRACK_STATUS."""
-
-    INITIATING = 0
-    TRACKING = 1
-    COASTING = 2
-    LOST = 3
 
 
 def target_measurement(

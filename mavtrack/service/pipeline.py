@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from mavtrack.config import TrackerConfig, ValidationConfig
+from mavtrack.filter.measurement import range_bearing_elevation
 from mavtrack.filter.models import measurement_noise
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import TARGET_MEASUREMENT, Frame, Message
@@ -35,6 +36,7 @@ from mavtrack.tracker import Track, TrackOutput
 
 from .binding import Address, SourceBinding
 from .counters import Event, SourceTable
+from .decision import FrameDecision
 from .estimates import Estimate, adsb_message, estimate_message, locate
 from .track_table import TrackTable
 
@@ -57,8 +59,7 @@ class Vehicle:
 class TrackerPipeline:
     def __init__(self, cfg: TrackerConfig) -> None:
         self.cfg = cfg
-        self.params = cfg.filter.params()
-        self.imm = cfg.filter.imm_params() if cfg.filter.method == "imm" else None
+        self.estimator = cfg.filter.estimator()
         origin = cfg.frame.origin
         self.frame: LocalFrame | None = (
             LocalFrame(origin.latitude_deg, origin.longitude_deg, origin.altitude_m)
@@ -84,10 +85,6 @@ class TrackerPipeline:
         # what happened to tracks and vehicles beyond the per-frame accounting
         self.lifecycle: Counter[str] = Counter()
         self.estimates_sent = 0
-        self.events: list[Event] = []  # drained by the caller, for its log
-        self.last_rejection: str | None = None  # the reason for the last frame, if rejected
-        self.last_fused = False  # the last frame was fused (its sender is one a link may answer)
-        self.last_estimates: list[Estimate] = []
 
     # -- accounting ------------------------------------------------------------------------
 
@@ -113,16 +110,13 @@ class TrackerPipeline:
     def track_count(self) -> int:
         return sum(len(v.tracks) for v in self.vehicles.values())
 
-    def drain_events(self) -> list[Event]:
-        events, self.events = self.events, []
-        return events
-
     # -- the one entry point -----------------------------------------------------------------
 
     def handle(
         self, frame: Frame, address: Address | None = None, now_s: float | None = None
-    ) -> list[Message]:
-        """Process one decoded frame; return the messages to send (estimates).
+    ) -> FrameDecision:
+        """Process one decoded frame; return what was decided: the messages to send
+        (estimates), fused, rejected (why) or ignored (what), and the events it caused.
 
         ``address`` is where the frame came from (None for a recording) and ``now_s`` the
         receiver's monotonic clock (None where there is none): they bind each source to its
@@ -132,40 +126,34 @@ class TrackerPipeline:
         key = (frame.system_id, frame.component_id)
         src = self.sources.get(key)
         src.received += 1
-        self.last_rejection = None
-        self.last_fused = False
-        self.last_estimates = []
         if self.allowed and key not in self.allowed:
             src.ignored["source_not_allowed"] += 1
-            return []
+            return FrameDecision(ignored="source_not_allowed")
         refused = self.binding.check(key, address, 0.0 if now_s is None else now_s)
         if refused is not None:
             src.rejected[refused] += 1
-            self.last_rejection = refused
-            return []
+            return FrameDecision(rejection=refused)
         name = frame.name
         if name == OWNSHIP and key[1] != self.cfg.ownship.component_id:
             src.ignored["ownship_other_component"] += 1  # a gimbal's, a companion's: not ours
-            return []
+            return FrameDecision(ignored="ownship_other_component")
         if name not in (OWNSHIP, TARGET_MEASUREMENT):
             src.ignored[name] += 1
-            return []
+            return FrameDecision(ignored=name)
+        events: list[Event] = []  # this frame's, returned with its decision
         try:
             if name == OWNSHIP:
-                reason, estimates = self._ownship(key, frame.message, now_s)
+                reason, estimates = self._ownship(key, frame.message, now_s, events)
             else:
-                reason, estimates = self._measurement(key, frame.message, now_s)
+                reason, estimates = self._measurement(key, frame.message, now_s, events)
         except Exception as exc:  # a bug must not take the service down: counted, reported
             reason, estimates = "internal_error", []
             detail = f"{type(exc).__name__}: {exc}"
-            self.events.append(Event("internal_error", key, None, math.nan, detail))
+            events.append(Event("internal_error", key, None, math.nan, detail))
         if reason is None:
-            self.last_fused = True
             self.sources.fused(key, src)
         else:
             src.rejected[reason] += 1
-            self.last_rejection = reason
-        self.last_estimates = estimates
         out: list[Message] = []
         for e in estimates:
             try:
@@ -173,14 +161,22 @@ class TrackerPipeline:
             except (ValueError, OverflowError, TypeError) as exc:
                 self.lifecycle["estimate_build_errors"] += 1
                 detail = f"{type(exc).__name__}: {exc}"
-                self.events.append(Event("estimate_not_built", key, e.target_id, 0.0, detail))
+                events.append(Event("estimate_not_built", key, e.target_id, 0.0, detail))
                 continue
             self.estimates_sent += 1
-        return out
+        return FrameDecision(
+            messages=out,
+            estimates=estimates,
+            rejection=reason,
+            fused=reason is None,
+            events=tuple(events),
+        )
 
     # -- vehicles ----------------------------------------------------------------------------
 
-    def _vehicle(self, system_id: int, create: bool, now_s: float | None) -> Vehicle | None:
+    def _vehicle(
+        self, system_id: int, create: bool, now_s: float | None, events: list[Event]
+    ) -> Vehicle | None:
         """The vehicle, heard now; a new one with ``create`` (None: the table is full)."""
         v = self.vehicles.get(system_id)
         if v is not None:
@@ -189,7 +185,9 @@ class TrackerPipeline:
             return v
         if not create:
             return None
-        if len(self.vehicles) >= self.cfg.service.max_vehicles and not self._evict_vehicle(now_s):
+        if len(self.vehicles) >= self.cfg.service.max_vehicles and not self._evict_vehicle(
+            now_s, events
+        ):
             return None
         own = self.cfg.ownship
         history = OwnshipHistory(own.max_fixes, own.max_gap_s, own.max_extrapolation_s)
@@ -198,7 +196,7 @@ class TrackerPipeline:
         v.last_heard_s = now_s
         return v
 
-    def _evict_vehicle(self, now_s: float | None) -> bool:
+    def _evict_vehicle(self, now_s: float | None, events: list[Event]) -> bool:
         """Room for a new vehicle, if one may go: the least recently heard, once silent for
         ``track.lost_after_s`` (by then every track it had is lost); without a receiver clock,
         the least recently heard one without tracks. A flood of new system ids cannot push out
@@ -216,20 +214,20 @@ class TrackerPipeline:
         v = self.vehicles.pop(victim)
         self.lifecycle["vehicles_evicted"] += 1
         self.lifecycle["tracks_evicted"] += len(v.tracks)
-        self.events.append(Event("vehicle_evicted", (victim, 0), None, math.nan))
+        events.append(Event("vehicle_evicted", (victim, 0), None, math.nan))
         return True
 
     # -- ownship ---------------------------------------------------------------------------
 
     def _ownship(
-        self, key: tuple[int, int], m: Message, now_s: float | None
+        self, key: tuple[int, int], m: Message, now_s: float | None, events: list[Event]
     ) -> tuple[str | None, list[Estimate]]:
         lat, lon, alt = m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3  # degE7, degE7, mm
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return "ownship_position_invalid", []
         if self.frame is None:
             self.frame = LocalFrame(lat, lon, alt)  # the first fix ties the frame
-        v = self._vehicle(key[0], create=True, now_s=now_s)
+        v = self._vehicle(key[0], create=True, now_s=now_s, events=events)
         if v is None:
             return "vehicle_table_full", []
         ned_mps = np.array([m.vx, m.vy, m.vz], dtype=np.float64) * 0.01  # cm/s
@@ -245,17 +243,17 @@ class TrackerPipeline:
             fix = decision.fix
             kind = "sender_restart" if decision.restart else "ownship_new_timeline"
             detail = f"clock from {decision.old_last_time_s:.3f}s to {fix.time_s:.3f}s"
-            self.events.append(Event(kind, key, None, fix.time_s, detail))
+            events.append(Event(kind, key, None, fix.time_s, detail))
             if decision.restart:  # another life of the sender: its targets start again
                 for target_id in v.tracks.clear():
-                    self.events.append(
-                        Event("track_dropped", key, target_id, fix.time_s, "restart")
-                    )
-            return None, self._age_tracks(key, v, fix)
+                    events.append(Event("track_dropped", key, target_id, fix.time_s, "restart"))
+            return None, self._age_tracks(key, v, fix, events)
         assert isinstance(decision, Accepted)
-        return None, self._age_tracks(key, v, decision.fix)
+        return None, self._age_tracks(key, v, decision.fix, events)
 
-    def _age_tracks(self, key: tuple[int, int], v: Vehicle, fix: OwnshipFix) -> list[Estimate]:
+    def _age_tracks(
+        self, key: tuple[int, int], v: Vehicle, fix: OwnshipFix, events: list[Event]
+    ) -> list[Estimate]:
         """Tracks not measured for a while: COASTING once, then LOST (and deleted)."""
         assert self.frame is not None
         life = self.cfg.track
@@ -263,12 +261,10 @@ class TrackerPipeline:
         for aged in v.tracks.age(fix.time_s, life.coast_after_s, life.lost_after_s):
             if aged.track.state is None:  # never got past its first measurement
                 self.lifecycle["tracks_expired_initiating"] += 1
-                self.events.append(Event("track_expired", key, aged.target_id, fix.time_s))
+                events.append(Event("track_expired", key, aged.target_id, fix.time_s))
                 continue
             status = aged.status
-            self.events.append(
-                Event(f"track_{status.name.lower()}", key, aged.target_id, fix.time_s)
-            )
+            events.append(Event(f"track_{status.name.lower()}", key, aged.target_id, fix.time_s))
             predicted = aged.track.predicted(fix.time_s, fix.position_enu_m, status)
             time_usec = round(fix.time_s * 1e6)
             out.append(
@@ -281,13 +277,13 @@ class TrackerPipeline:
     # -- measurements ----------------------------------------------------------------------
 
     def _measurement(
-        self, key: tuple[int, int], m: Message, now_s: float | None
+        self, key: tuple[int, int], m: Message, now_s: float | None, events: list[Event]
     ) -> tuple[str | None, list[Estimate]]:
         reason = invalid_measurement(m, self.cfg.validation)
         if reason is not None:
             return reason, []
         time_s = m.time_usec * 1e-6
-        v = self._vehicle(key[0], create=False, now_s=now_s)
+        v = self._vehicle(key[0], create=False, now_s=now_s, events=events)
         newest = v.ownship.last_time_s if v is not None else None
         if v is None or self.frame is None or newest is None:
             return OwnshipRefusal.NO_FIX.value, []
@@ -298,12 +294,12 @@ class TrackerPipeline:
             return own.value, []
         track = v.tracks.get(m.target_id)
         if track is None:
-            track = Track(self.params, self.imm)
+            track = Track(self.estimator)
             evicted = v.tracks.add(m.target_id, track)
             if evicted is not None:
                 self.lifecycle["tracks_evicted"] += 1
-                self.events.append(Event("track_evicted", key, evicted[0], time_s, "table full"))
-            self.events.append(Event("track_started", key, m.target_id, time_s))
+                events.append(Event("track_evicted", key, evicted[0], time_s, "table full"))
+            events.append(Event("track_started", key, m.target_id, time_s))
         last = track.last_time_s
         if last is not None and time_s <= last:
             return ("duplicate" if time_s == last else "out_of_order"), []
@@ -311,11 +307,12 @@ class TrackerPipeline:
         rotation = self.frame.rotation_to_local(obs_lat, obs_lon)
         z = np.array([m.range_m, m.bearing_rad, m.elevation_rad], dtype=np.float64)
         r = measurement_noise(m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
-        out: TrackOutput = track.process(time_s, z, r, own.position_enu_m, rotation)
+        measurement = range_bearing_elevation(z, r, rotation)
+        out: TrackOutput = track.process(time_s, measurement, own.position_enu_m)
         v.tracks.measured(m.target_id)
         if not track.healthy():
             v.tracks.remove(m.target_id)
-            self.events.append(Event("track_diverged", key, m.target_id, time_s, "covariance"))
+            events.append(Event("track_diverged", key, m.target_id, time_s, "covariance"))
             return "track_diverged", []
         estimate = locate(self.frame, m.target_id, m.time_usec, out, own.position_enu_m)
         return ("outlier" if out.gated else None), [estimate]

@@ -130,15 +130,16 @@ class TrackerService:
         (its sender is one a ``udpin`` link may answer)."""
         now_s = self._clock_s()
         self.record(frame.raw)
-        for message in self.pipeline.handle(frame, address, now_s):
+        decision = self.pipeline.handle(frame, address, now_s)
+        for message in decision.messages:
             self.send(message, out)
-        why = self.pipeline.last_rejection
+        why = decision.rejection
         if why is not None:
             src = f"{frame.system_id}/{frame.component_id}"
             self.log.log(why, f"rejected {frame.name} from {src}: {why}", now_s)
-        for event in self.pipeline.drain_events():  # one line per kind per interval
+        for event in decision.events:  # one line per kind per interval
             self.log.log(f"event:{event.kind}", f"event {event}", now_s)
-        return self.pipeline.last_fused
+        return decision.fused
 
     def process_datagram(self, data: bytes, out: UdpLink, address: Address | None = None) -> bool:
         """Every frame of one datagram; True if any was fused."""

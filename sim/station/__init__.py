@@ -27,10 +27,10 @@ Two layers, as everywhere on the wire side:
 Scoring (:func:`score`, ``scoring``) puts each estimate back into the scenario's ENU frame
 (tied to ``scenario.origin``): the position through ECEF, the velocity rotated from the target's
 local ENU at the estimate's lat/lon into the origin's, and the relative position against the
-truth's observer, then calls the same :func:`mavtrack.evaluation.montecarlo.evaluate` the Monte
-Carlo runs use, with one run. :func:`score_targets` scores a named target or every target with
-estimates on truth times (the one with the most is the main report); a target that cannot be
-scored carries its error and never fails the station.
+truth's observer, then scores these plain arrays (one run) with the same
+:func:`mavtrack.evaluation.evaluate` the Monte Carlo runs use. :func:`score_targets` scores a
+named target or every target with estimates on truth times (the one with the most is the main
+report); a target that cannot be scored carries its error and never fails the station.
 """
 
 from .csv_out import CSV_COLUMNS, EstimateCsvWriter, csv_row

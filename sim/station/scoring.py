@@ -1,4 +1,10 @@
-"""Scoring the station's estimates against the truth, with the Monte Carlo machinery."""
+"""Scoring the station's estimates against the truth, with the Monte Carlo runs' evaluation.
+
+What the station received is put into evaluation's plain arrays (one run): the truth file's
+paths as a :class:`~mavtrack.evaluation.ScenarioTruth`, the estimates as
+:class:`~mavtrack.evaluation.Estimates` (what the station never sees, the covariance, stays
+None), then scored by the same :func:`~mavtrack.evaluation.evaluate`.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mavtrack.evaluation.montecarlo import ScenarioResult, evaluate
-from mavtrack.filter.batch import BatchResult
+from mavtrack.config import ScenarioConfig
+from mavtrack.evaluation import Estimates, ScenarioResult, ScenarioTruth, evaluate
 from mavtrack.geodesy import enu_rotation, geodetic_to_enu
 
-from ..scenario import MonteCarloData, sensor_noise
+from ..scenario import target_mover
 from ..truth_csv import TruthRecord
 from .estimate import DEG_E7, StationEstimate
 
@@ -178,7 +184,7 @@ def _evaluate(
     maneuver[0, steps] = [e.maneuver for e in chosen]
     accepted = np.zeros((1, n_steps), dtype=bool)
     accepted[0, steps] = True
-    filtered = BatchResult(
+    estimates = Estimates(
         x=x,
         p=None,
         nis=nis,
@@ -187,12 +193,16 @@ def _evaluate(
         accepted=accepted,
         gated=np.zeros((1, n_steps), dtype=bool),
     )
-    data = MonteCarloData(
+    scenario_truth = ScenarioTruth(
         times_s=truth.times_s,
         observer_enu_m=truth.observer_enu_m[np.newaxis],
         target_enu_m=truth.target_enu_m[np.newaxis],
         target_vel_enu_mps=truth.target_vel_enu_mps[np.newaxis],
-        z=np.full((1, n_steps, 3), np.nan),  # the station never sees the measurements
-        sigmas=sensor_noise(truth.scenario).sigmas(),
+        maneuver_intervals_s=_maneuver_intervals_s(truth.scenario),
     )
-    return evaluate(truth.scenario, truth.seed, data, filtered)
+    return evaluate(truth.scenario, truth.seed, scenario_truth, estimates)
+
+
+def _maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]:
+    """(start_s, end_s) of the scenario's true target maneuvers, in time order."""
+    return target_mover(cfg).maneuver_intervals_s()

@@ -12,18 +12,18 @@ from mavtrack.cli import main
 from mavtrack.config import ScenarioConfig, load_scenario
 from mavtrack.evaluation.compare import (
     Comparison,
-    compare,
     comparison_json,
     efficiency,
     format_comparison,
     method_json,
 )
 from mavtrack.evaluation.consistency import band, consistency
-from mavtrack.evaluation.crb import posterior_crb, true_transition
-from mavtrack.evaluation.montecarlo import run_scenario
+from mavtrack.evaluation.crb import true_transition
 from mavtrack.evaluation.report import format_table, to_json
+from mavtrack.filter import range_bearing_elevation
 from mavtrack.filter.initiation import two_point
 from mavtrack.filter.turn import turn_transition
+from mavtrack.scenario_runs import bound, compare, run_scenario
 from sim.scenario import truth
 from sim.sensor import measure_truth
 from tests.conftest import CONFIG_DIR, without_maneuver
@@ -52,16 +52,18 @@ def test_true_transition_of_a_level_turn_is_the_coordinated_turn() -> None:
 def test_bound_starts_at_the_two_point_information(scenario2: ScenarioConfig) -> None:
     """With no plant noise, J_1^-1 is the covariance of two-point differencing at the truth."""
     cfg = short(scenario2, 50.0)
-    b = posterior_crb(cfg)
+    b = bound(cfg)
     assert np.isnan(b.position_m[0]) and b.sigma_w_mps2 == 0.0
     tr = truth(cfg)
     z = measure_truth(tr.relative_enu_m)
     r = np.diag([10.0, np.radians(0.33), np.radians(0.33)]) ** 2
-    _, p = two_point(z[0], r, z[1], r, 1.0, tr.observer.position_enu_m[1])
+    obs = tr.observer.position_enu_m
+    first, second = (range_bearing_elevation(z[k], r) for k in (0, 1))
+    _, p = two_point(first, second, 1.0, obs[1] - obs[0])
     np.testing.assert_allclose(b.covariance[1], p, rtol=1e-6, atol=1e-9)
     # information only grows without plant noise; with it, the bound is larger
     assert np.all(np.diff(b.velocity_mps[1:]) < 0)
-    noisy = posterior_crb(cfg, 0.1)
+    noisy = bound(cfg, 0.1)
     assert np.all(noisy.velocity_mps[2:] > b.velocity_mps[2:])
 
 
@@ -74,7 +76,7 @@ def test_matched_straight_target_the_paper_filter_is_efficient_and_consistent(
         update={"filter": cfg.filter.model_copy(update={"confidence": 0.999999})}
     )  # no false maneuver declarations: the plain EKF
     result = run_scenario(cfg, 60, 5, store_covariance=True)
-    eff = efficiency(result, posterior_crb(cfg))["before"]
+    eff = efficiency(result, bound(cfg))["before"]
     assert eff["position"] is not None and eff["velocity"] is not None
     assert 0.85 < eff["position"] < 1.15 and 0.85 < eff["velocity"] < 1.15
     c = consistency(result)
@@ -94,7 +96,7 @@ def test_compare_runs_both_methods_on_the_same_measurements(scenario1: ScenarioC
     comp = compare(cfg, 4, 7)
     assert list(comp.methods) == ["paper", "imm"]
     paper, imm = comp.methods["paper"].result, comp.methods["imm"].result
-    np.testing.assert_array_equal(paper.data.z, imm.data.z)
+    assert paper.truth is imm.truth  # drawn once: the same runs, so the same measurements
     assert comp.methods["paper"].mode_probabilities is None
     reports = comparison_json(comp)
     assert [r["method"] for r in reports] == ["paper", "imm"]
@@ -117,7 +119,7 @@ def test_every_new_scenario_runs_through_compare() -> None:
         cfg = short(load_scenario(CONFIG_DIR / f"{name}.toml"), 200.0)
         comp = compare(cfg, 2, 1)
         for m in comp.methods.values():
-            assert np.isfinite(m.result.filtered.x[:, 1:]).all()
+            assert np.isfinite(m.result.estimates.x[:, 1:]).all()
 
 
 def test_cli_compare_writes_a_list_per_scenario_and_method(

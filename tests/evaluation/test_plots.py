@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from mavtrack.config import load_scenario
-from mavtrack.evaluation.montecarlo import ScenarioResult, run_scenario
+from mavtrack.evaluation.montecarlo import ScenarioResult
 from mavtrack.evaluation.plots import FIGURES, _flagged_spans_s, write_figures
+from mavtrack.scenario_runs import run_scenario
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -10,8 +10,8 @@ import pytest
 
 from mavtrack.cli import main
 from mavtrack.config import load_scenario
-from mavtrack.evaluation.compare import compare
 from mavtrack.evaluation.sweep import format_sweep, parse_sweep, sweep_json
+from mavtrack.scenario_runs import compare
 from tests.conftest import CONFIG_DIR
 
 SHORT = "run.duration_s=330"  # through the turn's start at 300 s, so detection is measured
@@ -52,8 +52,8 @@ def test_each_value_reaches_the_filter_and_the_runs_are_the_same() -> None:
     path = CONFIG_DIR / "scenario2.toml"
     comps = [compare(load_scenario(path, [SHORT, sweep.override(v)]), 3, 1) for v in sweep.values]
     assert [c.cfg.filter.imm.sojourn_cv_s for c in comps] == [60, 6000]
-    paper = [c.methods["paper"].result.filtered.x for c in comps]
-    imm = [c.methods["imm"].result.filtered.x for c in comps]
+    paper = [c.methods["paper"].result.estimates.x for c in comps]
+    imm = [c.methods["imm"].result.estimates.x for c in comps]
     # an IMM setting leaves the paper's filter alone: the same measurements at each value
     assert np.array_equal(paper[0], paper[1], equal_nan=True)
     assert not np.array_equal(imm[0], imm[1], equal_nan=True)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mavtrack.config import ScenarioConfig
-from mavtrack.evaluation.montecarlo import measurement_covariances, run_scenario
 from mavtrack.filter import run
+from mavtrack.scenario_runs import measurement_covariances, run_scenario
 from mavtrack.tracker import Track, TrackStatus
 from sim.scenario import monte_carlo
 
@@ -42,9 +42,9 @@ def test_batched_equals_one_track_path(scenario2: ScenarioConfig, initiation: st
 def test_same_seed_same_numbers_and_run_independent_of_count(scenario1: ScenarioConfig) -> None:
     a = run_scenario(scenario1, runs=3, seed=9)
     b = run_scenario(scenario1, runs=3, seed=9)
-    np.testing.assert_array_equal(a.data.z, b.data.z)
-    np.testing.assert_array_equal(a.filtered.x, b.filtered.x)
+    np.testing.assert_array_equal(a.truth.state, b.truth.state)
+    np.testing.assert_array_equal(a.estimates.x, b.estimates.x)
     c = run_scenario(scenario1, runs=5, seed=9)
-    np.testing.assert_array_equal(a.filtered.x, c.filtered.x[:3])  # run i depends on (seed, i)
+    np.testing.assert_array_equal(a.estimates.x, c.estimates.x[:3])  # run i depends on (seed, i)
     d = run_scenario(scenario1, runs=3, seed=10)
-    assert not np.array_equal(a.data.z, d.data.z)
+    assert not np.array_equal(a.estimates.x, d.estimates.x, equal_nan=True)

@@ -8,7 +8,7 @@ import pytest
 from scipy.stats import chi2
 
 from mavtrack.config import ScenarioConfig
-from mavtrack.evaluation.montecarlo import run_scenario
+from mavtrack.scenario_runs import run_scenario
 from tests.conftest import without_maneuver
 
 RUNS = 100
@@ -21,7 +21,7 @@ def test_average_nis_inside_two_sided_95_percent_band(
     cfg: ScenarioConfig = request.getfixturevalue(name)
     straight = without_maneuver(cfg, velocity_noise_mps2=cfg.filter.sigma_w_mps2)
     result = run_scenario(straight, RUNS, seed=11)
-    nis = result.filtered.nis[:, 2:]  # the first update follows the two-point initiation
+    nis = result.estimates.nis[:, 2:]  # the first update follows the two-point initiation
     assert np.isfinite(nis).all()
     lo, hi = chi2.ppf([0.025, 0.975], 3 * RUNS) / RUNS
     average = nis.mean(axis=0)
@@ -37,8 +37,8 @@ def test_false_alarm_rate_near_nominal(name: str, request: pytest.FixtureRequest
     straight = without_maneuver(cfg, velocity_noise_mps2=cfg.filter.sigma_w_mps2)
     result = run_scenario(straight, RUNS, seed=12)
     window = cfg.filter.window
-    flagged = result.filtered.maneuver[:, 2 + window :]  # once the window is full
+    flagged = result.estimates.maneuver[:, 2 + window :]  # once the window is full
     nominal = 1.0 - cfg.filter.confidence
     rate = flagged.mean()
     assert 0.4 * nominal <= rate <= 2.0 * nominal, f"false-alarm rate {rate:.2%} vs {nominal:.0%}"
-    assert result.filtered.gated.mean() < 10 * (1 - cfg.filter.gate_confidence)
+    assert result.estimates.gated.mean() < 10 * (1 - cfg.filter.gate_confidence)

@@ -4,7 +4,13 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mavtrack.filter import FilterParams, measure, measurement_noise, start, step
+from mavtrack.filter import (
+    FilterParams,
+    PaperFilter,
+    measure,
+    measurement_noise,
+    range_bearing_elevation,
+)
 from mavtrack.filter.ekf import predict, update
 from mavtrack.filter.initiation import single_point, two_point
 from mavtrack.filter.models import process_noise, transition_matrix
@@ -25,7 +31,7 @@ def test_update_is_the_kalman_gain_formula() -> None:
     x = np.array([100.0, -50.0, 2.0, 4000.0, 3000.0, 500.0])
     p = np.diag([400.0, 400.0, 100.0, 900.0, 900.0, 400.0])
     z = measure(x) + np.array([12.0, 0.004, -0.002])
-    up = update(x, p, z, R_NOMINAL)
+    up = update(x, p, range_bearing_elevation(z, R_NOMINAL))
     from mavtrack.filter.models import measurement_jacobian
 
     h = measurement_jacobian(x)
@@ -64,10 +70,10 @@ def test_covariance_stays_symmetric_positive_definite(
 ) -> None:
     """Long runs with awkward geometry (close passes, steep elevations, long steps, bad truth)."""
     rng = np.random.default_rng(seed)
-    params = FilterParams(sigma_w_mps2=sigma_w)
+    pf = PaperFilter(FilterParams(sigma_w_mps2=sigma_w))
     z0 = measure(x0)
-    x, p = single_point(z0, R_NOMINAL, 300.0)
-    state = start(x, p, params)
+    x, p = single_point(range_bearing_elevation(z0, R_NOMINAL), 300.0)
+    state = pf.start(x, p)
     truth = x0.copy()
     for _ in range(steps):
         truth[3:] += dt_s * truth[:3]
@@ -75,23 +81,23 @@ def test_covariance_stays_symmetric_positive_definite(
         if np.linalg.norm(truth[3:]) < 10.0:
             truth[3:] += 100.0
         z = measure(truth) + rng.normal(0, 1, 3) * np.sqrt(np.diag(R_NOMINAL))
-        state, _ = step(state, dt_s, z, R_NOMINAL, np.zeros(3), params)
+        prior = pf.predict(state, dt_s, np.zeros(3))
+        assert is_spd(prior.p), prior.p
+        state, _ = pf.update(prior, range_bearing_elevation(z, R_NOMINAL))
         assert is_spd(state.p), state.p
 
 
 @given(relative_positions_enu_m(), relative_positions_enu_m())
 def test_initiations_give_spd_covariance(a: np.ndarray, b: np.ndarray) -> None:
     x, p = two_point(
-        measure(np.r_[0, 0, 0, a]),
-        R_NOMINAL,
-        measure(np.r_[0, 0, 0, b]),
-        R_NOMINAL,
+        range_bearing_elevation(measure(np.r_[0, 0, 0, a]), R_NOMINAL),
+        range_bearing_elevation(measure(np.r_[0, 0, 0, b]), R_NOMINAL),
         1.0,
         np.zeros(3),
     )
     assert is_spd(p)
     np.testing.assert_allclose(x[:3], b - a, atol=1e-6 * max(1.0, np.abs(b - a).max()))
-    x, p = single_point(measure(np.r_[0, 0, 0, a]), R_NOMINAL, 300.0)
+    x, p = single_point(range_bearing_elevation(measure(np.r_[0, 0, 0, a]), R_NOMINAL), 300.0)
     assert is_spd(p)
     np.testing.assert_allclose(x[3:], a, atol=1e-6 * np.linalg.norm(a))
 
@@ -101,20 +107,30 @@ def test_two_point_adds_observer_motion() -> None:
     target0, target1 = np.array([0.0, 3000.0, 0.0]), np.array([400.0, 3000.0, 0.0])
     obs0, obs1 = np.zeros(3), np.array([20.0, 0.0, 0.0])
     z0, z1 = measure(np.r_[0, 0, 0, target0 - obs0]), measure(np.r_[0, 0, 0, target1 - obs1])
-    x, _ = two_point(z0, R_NOMINAL, z1, R_NOMINAL, 1.0, obs1 - obs0)
+    x, _ = two_point(
+        range_bearing_elevation(z0, R_NOMINAL),
+        range_bearing_elevation(z1, R_NOMINAL),
+        1.0,
+        obs1 - obs0,
+    )
     np.testing.assert_allclose(x[:3], [400.0, 0.0, 0.0], atol=1e-9)
 
 
 def test_outlier_is_gated_and_counted_not_fused() -> None:
     params = FilterParams()
+    pf = PaperFilter(params)
     x = np.array([0.0, -400.0, 0.0, 0.0, 20_000.0, 0.0])
     p = np.diag([1.0, 1.0, 1.0, 100.0, 100.0, 100.0])
-    state = start(x, p, params)
+    state = pf.start(x, p)
     z_true = measure(x + np.r_[0, 0, 0, 0, -400.0, 0])
     bad = z_true + np.array([5000.0, 0.0, 0.0])
-    new, rep = step(state, 1.0, bad, R_NOMINAL, np.zeros(3), params)
+    prior = pf.predict(state, 1.0, np.zeros(3))
+    new, rep = pf.update(prior, range_bearing_elevation(bad, R_NOMINAL))
     assert bool(rep.gated) and not bool(rep.accepted)
     assert rep.nis > params.gate_nis
     np.testing.assert_allclose(new.x[3:], x[3:] + x[:3])  # the prediction, untouched by bad
-    _, rep2 = step(state, 1.0, z_true, R_NOMINAL, np.zeros(3), params)
+    np.testing.assert_array_equal(new.x, prior.x)
+    np.testing.assert_array_equal(new.p, prior.p)
+    assert int(new.window.filled) == 1 and float(new.window.values[-1]) == float(rep.nis)
+    _, rep2 = pf.update(prior, range_bearing_elevation(z_true, R_NOMINAL))
     assert bool(rep2.accepted) and not bool(rep2.gated)

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from mavtrack.config import ScenarioConfig, load_scenario
-from mavtrack.evaluation.montecarlo import measurement_covariances
 from mavtrack.filter import (
     FilterParams,
     ImmParams,
@@ -23,6 +22,7 @@ from mavtrack.filter import (
 from mavtrack.filter.imm import mix, moments
 from mavtrack.filter.initiation import two_point
 from mavtrack.filter.turn import turn_transition
+from mavtrack.scenario_runs import measurement_covariances
 from sim.scenario import MonteCarloData, monte_carlo
 from sim.truth import Array
 from tests.conftest import CONFIG_DIR

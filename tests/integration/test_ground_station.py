@@ -61,10 +61,11 @@ def tracked(flight: UavPlan) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
     for _, message in flight.events:
         (frame,) = uav.decode(uav.encode(message)).frames
-        sent = pipeline.handle(frame)
+        decision = pipeline.handle(frame)
+        sent = decision.messages
         if not sent:
             continue
-        (estimate,) = pipeline.last_estimates
+        (estimate,) = decision.estimates
         datagrams = [tracker.encode(m) for m in sent]  # one datagram per message, as serve
         decoded = [stock.parse_buffer(d) or [] for d in datagrams]
         wire = [f.message for d in datagrams for f in ours.decode(d).frames]

@@ -34,11 +34,20 @@ def estimates_of(out: list) -> list:
 
 
 def feed(
-    p: TrackerPipeline, raw: bytes, address: tuple | None = None, now_s: float | None = None
+    p: TrackerPipeline,
+    raw: bytes,
+    address: tuple | None = None,
+    now_s: float | None = None,
+    *,
+    events: list | None = None,
 ) -> list:
+    """The estimates sent for a datagram; the events its frames caused go to ``events``."""
     out = []
     for f in frames(raw):
-        out += p.handle(f, address, now_s)
+        decision = p.handle(f, address, now_s)
+        out += decision.messages
+        if events is not None:
+            events += decision.events
     return estimates_of(out)
 
 
@@ -49,18 +58,25 @@ def error_m(est) -> float:
     return float(np.hypot(enu[0], enu[1]))
 
 
-def fly(p: TrackerPipeline, t0: float, t1: float, extra=None, uav: Codec | None = None) -> list:
+def fly(
+    p: TrackerPipeline,
+    t0: float,
+    t1: float,
+    extra=None,
+    uav: Codec | None = None,
+    events: list | None = None,
+) -> list:
     """The synthetic UAV at 5 Hz ownship, 1 Hz measurements; ``extra(t)`` adds datagrams."""
     uav = uav or Codec(1, 1)
     est = []
     for k in range(round(t0 * 5), round(t1 * 5) + 1):
         t = k / 5
-        est += feed(p, ownship_frame(uav, t))
+        est += feed(p, ownship_frame(uav, t), events=events)
         if extra is not None:
             for raw in extra(t):
-                est += feed(p, raw)
+                est += feed(p, raw, events=events)
         if k % 5 == 0:
-            est += feed(p, measurement_frame(uav, t, np.random.default_rng(k)))
+            est += feed(p, measurement_frame(uav, t, np.random.default_rng(k)), events=events)
     return est
 
 
@@ -133,10 +149,13 @@ def test_a_bug_in_handling_one_frame_is_a_counted_rejection(monkeypatch) -> None
         raise ZeroDivisionError("a bug")
 
     monkeypatch.setattr(Track, "process", boom)
-    assert feed(p, measurement_frame(uav, 5.2, None)) == []
+    (frame,) = frames(measurement_frame(uav, 5.2, None))
+    decision = p.handle(frame)
+    assert decision.messages == [] and decision.rejection == "internal_error"
     c = p.sources[(1, 1)]
     assert c.rejected["internal_error"] == 1 and c.reconciles()
-    assert [e.kind for e in p.drain_events()][-1] == "internal_error"
+    assert decision.events[-1].kind == "internal_error"
+    assert decision.events[-1].detail == "ZeroDivisionError: a bug"
 
 
 @pytest.mark.parametrize(
@@ -172,9 +191,10 @@ def test_a_flood_of_stale_copies_neither_restarts_nor_blinds_the_tracker() -> No
     def stale(t: float) -> list[bytes]:  # each tick, five copies of fixes minutes old
         return [recorded[i] for i in rng.integers(0, len(recorded), 5)] if t >= 180 else []
 
-    est = fly(p, 0.0, 300.0, extra=stale)
+    events: list = []
+    est = fly(p, 0.0, 300.0, extra=stale, events=events)
     assert len(est) == 301  # every measurement an estimate
-    assert "sender_restart" not in [e.kind for e in p.drain_events()]
+    assert "sender_restart" not in [e.kind for e in events]
     assert est[-1].update_count == 301 and error_m(est[-1]) < 30.0
     c = p.sources[(1, 1)]
     assert (
@@ -227,11 +247,12 @@ def test_a_gps_jump_of_a_few_seconds_is_refused_and_puts_no_target_off(jump_m) -
 def test_a_position_jump_that_stays_becomes_the_timeline_after_confirm_s() -> None:
     p = TrackerPipeline(TrackerConfig())
     uav = Codec(1, 1)
+    events: list = []
     for k in range(0, 50):
-        feed(p, ownship_frame(uav, k / 5))
+        feed(p, ownship_frame(uav, k / 5), events=events)
     for k in range(50, 120):  # from 10 s on, every fix 500 m east: a reset that stays
-        feed(p, ownship_at(uav, k / 5, shift_e_m=500.0))
-    assert [e.kind for e in p.drain_events()] == ["ownship_new_timeline"]
+        feed(p, ownship_at(uav, k / 5, shift_e_m=500.0), events=events)
+    assert [e.kind for e in events] == ["ownship_new_timeline"]
     assert p.vehicles[1].ownship.last_time_s == pytest.approx(23.8)
 
 
@@ -245,10 +266,11 @@ def test_a_second_component_on_its_own_clock_is_ignored() -> None:
     def other(t: float) -> list[bytes]:  # booted 1234 s later than the autopilot
         return [ownship_at(gimbal, t, time_boot_ms=max(0, round((t - 1234.0) * 1000)) + 7)]
 
-    est = fly(p, 0.0, 60.0, extra=other)
+    events: list = []
+    est = fly(p, 0.0, 60.0, extra=other, events=events)
     assert len(est) == 61 and est[-1].update_count == 61
     assert p.sources[(1, 154)].ignored["ownship_other_component"] == 301
-    assert not [e for e in p.drain_events() if e.kind == "sender_restart"]
+    assert not [e for e in events if e.kind == "sender_restart"]
 
 
 def test_another_ownship_component_can_be_chosen() -> None:
@@ -402,7 +424,7 @@ def test_no_estimate_value_leaves_the_wire_types() -> None:
     )
     out = []
     for f in frames(worst):
-        out += p.handle(f)
+        out += p.handle(f).messages
     assert len(out) == 2
     for m in out:
         uav.encode(m)  # raises ValueError if a field does not fit
@@ -416,18 +438,20 @@ def test_a_burst_of_forged_fixes_spaced_on_their_own_clock_confirms_nothing() ->
     # not of the receiver's: no new timeline, and the real one goes on
     p = TrackerPipeline(TrackerConfig())
     uav = Codec(1, 1)
-    est = []
+    est, events = [], []
     for k in range(0, 40 * 5 + 1):
         t, now = k / 5, 1000.0 + k / 5
-        est += feed(p, ownship_frame(uav, t), ("127.0.0.1", 40001), now)
+        est += feed(p, ownship_frame(uav, t), ("127.0.0.1", 40001), now, events=events)
         if k == 50:
             forged = b"".join(
                 ownship_at(uav, t, time_boot_ms=round((t + ahead) * 1000)) for ahead in (20, 25, 30)
             )
-            est += feed(p, forged, ("127.0.0.1", 40001), now)
+            est += feed(p, forged, ("127.0.0.1", 40001), now, events=events)
         if k % 5 == 0:
-            est += feed(p, measurement_frame(uav, t, None), ("127.0.0.1", 40001), now)
-    assert [e.kind for e in p.drain_events() if "timeline" in e.kind or "restart" in e.kind] == []
+            est += feed(
+                p, measurement_frame(uav, t, None), ("127.0.0.1", 40001), now, events=events
+            )
+    assert [e.kind for e in events if "timeline" in e.kind or "restart" in e.kind] == []
     assert len(est) == 41 and {e.status for e in est[1:]} == {TrackStatus.TRACKING}
 
 
@@ -471,15 +495,16 @@ def test_a_restart_after_38_days_up_is_a_restart_not_a_wrap() -> None:
     p = TrackerPipeline(TrackerConfig())
     uav = Codec(1, 1)
     boot0_ms = 3_300_000_000  # 38.2 days
+    events: list = []
     for k in range(0, 50):
-        feed(p, ownship_at(uav, k / 5, time_boot_ms=boot0_ms + k * 200))
+        feed(p, ownship_at(uav, k / 5, time_boot_ms=boot0_ms + k * 200), events=events)
     est = []
     for k in range(0, 30 * 5):  # it reboots: the boot clock and the sensor's from 0
         t = k / 5
-        est += feed(p, ownship_at(uav, t, time_boot_ms=k * 200))
+        est += feed(p, ownship_at(uav, t, time_boot_ms=k * 200), events=events)
         if k % 5 == 0:
-            est += feed(p, measurement_frame(uav, t, None))
-    assert next(e.kind for e in p.drain_events()) == "sender_restart"
+            est += feed(p, measurement_frame(uav, t, None), events=events)
+    assert next(e.kind for e in events) == "sender_restart"
     assert len(est) == 20 and est[-1].status == TrackStatus.TRACKING  # from 10 s on
 
 
@@ -554,17 +579,18 @@ def test_a_link_silent_across_the_wrap_is_not_a_restart() -> None:
     p = TrackerPipeline(TrackerConfig())
     uav = Codec(1, 1)
     wrap_s = 2**32 / 1000.0
-    est = []
+    est, events = [], []
     for k in range(0, 120 * 5 + 1):  # silent from 10 s before the wrap to 20 s after it
         t = k / 5
         boot_s = wrap_s - 60.0 + t
         if wrap_s - 10.0 <= boot_s <= wrap_s + 20.0:
             continue
-        est += feed(p, ownship_at(uav, t, time_boot_ms=round(boot_s * 1000) % 2**32))
+        fix = ownship_at(uav, t, time_boot_ms=round(boot_s * 1000) % 2**32)
+        est += feed(p, fix, events=events)
         if k % 5 == 0:
             m = frames(measurement_frame(uav, t, np.random.default_rng(k)))[0].message
             m.time_usec = round(boot_s * 1e6)
-            est += feed(p, uav.encode(m))
-    kinds = [e.kind for e in p.drain_events()]
+            est += feed(p, uav.encode(m), events=events)
+    kinds = [e.kind for e in events]
     assert "sender_restart" not in kinds and "ownship_new_timeline" in kinds
     assert est[-1].time_usec == round((wrap_s + 60.0) * 1e6) and len(est) > 80

@@ -21,7 +21,7 @@ from tests.service.conftest import (
 def feed(pipeline: TrackerPipeline, raw: bytes) -> list:
     out = []
     for f in frames(raw):
-        out += pipeline.handle(f)
+        out += pipeline.handle(f).messages
     return out
 
 
@@ -153,7 +153,7 @@ def test_other_messages_are_ignored_and_counted() -> None:
     pipeline = TrackerPipeline(TrackerConfig())
     hb = dialect.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3)
     for f in frames(Codec(1, 1).encode(hb)):
-        assert pipeline.handle(f) == []
+        assert pipeline.handle(f).messages == []
     assert pipeline.sources[(1, 1)].ignored == {"HEARTBEAT": 1}
 
 

@@ -26,7 +26,7 @@ def run(datagrams: list[bytes]) -> tuple[list[dict], TrackerPipeline]:
     estimates = []
     for d in datagrams:
         for frame in codec.decode(d).frames:
-            for m in p.handle(frame):
+            for m in p.handle(frame).messages:
                 if m.get_type() == "MAVTRACK_TRACK_ESTIMATE":
                     estimates.append(estimate_fields(m))
     return estimates, p

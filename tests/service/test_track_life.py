@@ -14,37 +14,50 @@ from mavtrack.tracker import TrackStatus
 from tests.service.conftest import frames, measurement_frame, ownship_frame
 
 
-def feed(p: TrackerPipeline, raw: bytes) -> list:
+def feed(p: TrackerPipeline, raw: bytes, events: list | None = None) -> list:
+    """The estimates sent for a datagram; the events its frames caused go to ``events``."""
     out = []
     for f in frames(raw):
-        out += p.handle(f)
+        decision = p.handle(f)
+        out += decision.messages
+        if events is not None:
+            events += decision.events
     return [m for m in out if m.get_type() == "MAVTRACK_TRACK_ESTIMATE"]
 
 
-def fly(p: TrackerPipeline, uav: Codec, t0: float, t1: float, measure_until: float, **kw) -> list:
+def fly(
+    p: TrackerPipeline,
+    uav: Codec,
+    t0: float,
+    t1: float,
+    measure_until: float,
+    events: list | None = None,
+    **kw,
+) -> list:
     est = []
     for k in range(round(t0 * 5), round(t1 * 5) + 1):
         t = k / 5
-        est += feed(p, ownship_frame(uav, t))
+        est += feed(p, ownship_frame(uav, t), events)
         if k % 5 == 0 and t <= measure_until:
-            est += feed(p, measurement_frame(uav, t, np.random.default_rng(k), **kw))
+            est += feed(p, measurement_frame(uav, t, np.random.default_rng(k), **kw), events)
     return est
 
 
-def kinds(p: TrackerPipeline) -> list[str]:
-    return [e.kind for e in p.drain_events()]
+def kinds(events: list) -> list[str]:
+    return [e.kind for e in events]
 
 
 def test_unmeasured_track_coasts_then_is_lost_then_starts_again() -> None:
     p = TrackerPipeline(TrackerConfig())
     uav = Codec(1, 1)
-    est = fly(p, uav, 0.0, 30.0, measure_until=10.0)
+    events: list = []
+    est = fly(p, uav, 0.0, 30.0, measure_until=10.0, events=events)
     statuses = [TrackStatus(e.status) for e in est]
     assert statuses[:2] == [TrackStatus.INITIATING, TrackStatus.TRACKING]
     assert statuses[-2:] == [TrackStatus.COASTING, TrackStatus.LOST]  # one of each, in order
     coasting, lost = est[-2], est[-1]
     assert 13.0 < coasting.time_usec * 1e-6 <= 13.2 and 20.0 < lost.time_usec * 1e-6 <= 20.2
-    assert kinds(p) == ["track_started", "track_coasting", "track_lost"]
+    assert kinds(events) == ["track_started", "track_coasting", "track_lost"]
     assert p.track_count == 0
     again = feed(p, measurement_frame(uav, 30.0, None))
     assert [TrackStatus(e.status) for e in again] == [TrackStatus.INITIATING]
@@ -56,11 +69,11 @@ def test_sender_restart_reinitiates_instead_of_diverging() -> None:
     uav = Codec(1, 1)
     before = fly(p, uav, 0.0, 60.0, measure_until=60.0)
     assert TrackStatus(before[-1].status) is TrackStatus.TRACKING
-    kinds(p)
-    after = fly(p, uav, 0.0, 20.0, measure_until=20.0)  # the UAV rebooted: its clock is back at 0
+    events: list = []  # the UAV rebooted: its clock is back at 0
+    after = fly(p, uav, 0.0, 20.0, measure_until=20.0, events=events)
     # the new timeline is believed once it has held for confirm_s (10 s of its own clock);
     # until then its fixes are unconfirmed and the old track goes on
-    assert kinds(p)[:3] == ["sender_restart", "track_dropped", "track_started"]
+    assert kinds(events)[:3] == ["sender_restart", "track_dropped", "track_started"]
     assert TrackStatus(after[0].status) is TrackStatus.INITIATING
     assert after[0].time_usec == 10_000_000 and after[-1].update_count == 11
     c = p.sources[(1, 1)]
@@ -76,10 +89,10 @@ def test_a_diverged_filter_is_dropped_and_started_again(monkeypatch) -> None:
     p = TrackerPipeline(TrackerConfig())
     uav = Codec(1, 1)
     fly(p, uav, 0.0, 10.0, measure_until=10.0)
-    kinds(p)
     monkeypatch.setattr(Track, "healthy", lambda self: False)  # e.g. a covariance gone bad
-    assert fly(p, uav, 10.2, 11.0, measure_until=11.0) == []
-    assert kinds(p) == ["track_diverged"] and p.track_count == 0
+    events: list = []
+    assert fly(p, uav, 10.2, 11.0, measure_until=11.0, events=events) == []
+    assert kinds(events) == ["track_diverged"] and p.track_count == 0
     assert p.sources[(1, 1)].rejected["track_diverged"] == 1
     monkeypatch.undo()
     again = fly(p, uav, 11.2, 12.0, measure_until=12.0)
@@ -130,10 +143,10 @@ def test_coasting_traffic_reports_its_age_and_headings_wrap() -> None:
     for k in range(0, 30 * 5 + 1):
         t = k / 5
         for f in frames(ownship_frame(uav, t)):
-            out += p.handle(f)
+            out += p.handle(f).messages
         if k % 5 == 0 and t <= 10.0:
             for f in frames(measurement_frame(uav, t, None)):
-                out += p.handle(f)
+                out += p.handle(f).messages
     adsb = [m for m in out if m.get_type() == "ADSB_VEHICLE"]
     assert adsb[0].tslc == 0 and adsb[-3].tslc == 0  # fresh while measured
     assert [m.tslc for m in adsb[-2:]] == [4, 11]  # coasting at 13.2 s, lost at 20.2 s

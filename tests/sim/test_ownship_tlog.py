@@ -269,7 +269,7 @@ def test_the_tracker_converges_with_the_recorded_observer_path(recorded_plan: Ua
     pipeline, station = TrackerPipeline(TrackerConfig()), Station()
     for t, message in recorded_plan.events:
         (frame,) = uav.decode(uav.encode(message)).frames
-        for out in pipeline.handle(frame):
+        for out in pipeline.handle(frame).messages:
             station.receive(tracker.encode(out), round(t * 1e6))
     source = pipeline.counters()["sources"]["1/1"]
     assert set(source["rejected"]) <= {"outlier"}  # no ownship refusal anywhere

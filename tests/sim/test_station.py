@@ -361,16 +361,21 @@ def test_perfect_estimates_score_zero_and_converge_at_once(record2: TruthRecord)
     assert np.max(err.course_deg[0, 1:]) < 0.01
     assert np.max(err.speed_mps[0, 1:]) < 0.01
     assert np.max(err.elevation_deg[0, 1:]) < 0.001
-    for q in ("course", "speed", "elevation", "total"):
+    assert np.max(err.vertical_speed_mps[0, 1:]) < 0.01
+    for q in ("course", "speed", "elevation", "total", "vertical_speed"):
         assert result.convergence["before"][q][0] == 1.0  # the first estimate
         assert result.convergence["after"][q][0] == 300.0  # the first step after the turn
     report = to_json(result)
+    # scored with the same evaluation as the Monte Carlo runs: every step within tolerance
+    assert report["within_tolerance"]["before"] == dict.fromkeys(report["tolerances"], 1.0)
+    assert report["error_percentiles"]["maneuver_1"]["course"]["p99"] < 0.01
+    assert result.estimates.p is None  # the station never sees a covariance
     assert report["maneuver_flags"]["during"] == 1.0
     assert report["maneuver_flags"]["before"] == 0.0 and report["maneuver_flags"]["after"] == 0.0
     assert report["rmse"]["mean"]["before"]["position_m"] < 0.05
-    np.testing.assert_array_equal(result.filtered.accepted[0, 1:], True)
-    assert not result.filtered.accepted[0, 0]
-    assert result.filtered.nis[0, 5] == 3.0 and result.filtered.statistic[0, 5] == 15.0
+    np.testing.assert_array_equal(result.estimates.accepted[0, 1:], True)
+    assert not result.estimates.accepted[0, 0]
+    assert result.estimates.nis[0, 5] == 3.0 and result.estimates.statistic[0, 5] == 15.0
 
 
 def test_a_course_10_deg_off_never_converges_on_course(record2: TruthRecord) -> None:
@@ -398,7 +403,7 @@ def test_missing_estimates_are_nan_and_do_not_break_convergence(record2: TruthRe
     messages = truth_estimates(record2)
     del messages[250]  # t = 251 s, inside the straight leg: lost on the way
     result = score(received(messages).estimates, record2)
-    assert np.isnan(result.filtered.x[0, 251]).all()
+    assert np.isnan(result.estimates.x[0, 251]).all()
     assert result.convergence["before"]["course"][0] == 1.0  # a gap says nothing either way
 
 

@@ -326,8 +326,7 @@ def test_the_tracker_follows_the_planned_flight(scenario2: ScenarioConfig) -> No
     estimates = []
     for _, m in p.events:
         (frame,) = receiver.decode(sender.encode(m)).frames
-        pipeline.handle(frame)
-        estimates.extend(pipeline.last_estimates)
+        estimates.extend(pipeline.handle(frame).estimates)
     src = pipeline.counters()["sources"]["1/1"]
     assert src["rejected"] == {} and src["ignored"] == {GPS_RAW_INT: 3001}
     assert len(estimates) == 601

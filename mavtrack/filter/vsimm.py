@@ -1,0 +1,356 @@
+"""A variable-structure IMM: the straight-flight model alone until the data refuse it.
+
+Li and Jilkov's model-group switching (X. R. Li and V. P. Jilkov, "Survey of maneuvering target
+tracking, Part V: multiple-model methods", IEEE TAES 41(4), 2005, section VI; X. R. Li, Y. Zhang
+and X. Zhi, "Multiple-model estimation with variable structure, Part IV: design and evaluation
+of model-group switching algorithm", IEEE TAES 35(1), 1999). Two structures:
+
+- the straight-flight model alone: the paper's EKF on its nearly-constant-velocity model,
+  without the fudge factor (nothing hedges a turn that has not been seen);
+- the maneuver model group: the IMM over every mode of ``[filter.imm]`` (:mod:`.imm`).
+
+Switching on: when the straight model's sliding window of NIS (the paper's test, (52), over
+``window`` steps) exceeds the chi-square quantile at the *gate's* confidence (a run of
+innovations as improbable, summed, as one gated outlier; the paper's 99% fires on about 1% of
+straight-leg steps, and every false switch would hand a converged track to the hedging group),
+the group is started from the estimate the straight model had ``HISTORY_WINDOWS`` windows
+earlier and those steps are filtered again through it, the gate open (the paper's rule: while
+the test fires, large innovations are what is expected). The group starts at its chain's
+stationary probabilities, as the IMM does.
+
+Switching off: when the straight mode holds most of the group's probability (the IMM's own
+criterion for "no maneuver", P(cv) > 1/2) and its mode-matched NIS passes the same test over
+a full window, the straight model takes over from the group's combined estimate and
+covariance, with an empty window.
+
+The window, the confidences, the gate and the modes are the paper's and the IMM's; the one
+value of the structure's own is how far back the re-run starts (``HISTORY_WINDOWS``).
+
+Works on one track or a stack of runs (each run switches on its own); on a stack the two
+structures run on every run whenever any run needs them, and each run takes its own.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple, TypeVar, cast
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import maneuver
+from .estimator import FALSE, TRUE, Report
+from .imm import Imm, ImmState
+from .imm_params import CV, ImmParams
+from .measurement import Measurement
+from .models import Array, BoolArray
+from .paper import FilterState, PaperFilter
+from .params import FilterParams
+
+# The group re-runs the last HISTORY_WINDOWS windows of steps (20 at the paper's window of 5).
+# A turn seen from far off fails the test only several windows after it began (at 120 km the
+# paper's 3 deg/s turn moves the target less than a bearing sigma for seconds), and a re-run
+# started inside the turn starts from a state that is confidently wrong; four windows put the
+# start before the onset for any detection within four windows, at the cost of re-running
+# twenty steps once per maneuver.
+HISTORY_WINDOWS = 4
+
+
+Starts = tuple[tuple[Array, Array], ...]
+
+
+class Step(NamedTuple):
+    """One filtered step kept for a re-run: its interval, the observer's move, the measurement."""
+
+    dt_s: float
+    displacement_enu_m: Array
+    measurement: Measurement
+
+
+class Pending(NamedTuple):
+    """Set by ``predict``: the step being predicted and the posterior it started from."""
+
+    dt_s: float
+    displacement_enu_m: Array
+    x: Array
+    p: Array
+
+
+class VsimmState(NamedTuple):
+    x: Array  # (..., 6) the estimate of the structure in use
+    p: Array  # (..., 6, 6)
+    straight: FilterState  # the straight-flight model alone
+    group: ImmState  # the maneuver model group (the IMM)
+    active: BoolArray  # (...) the group is on
+    straight_window: maneuver.Window  # the group's straight-mode NIS, for switching off
+    straight_steps: NDArray[np.int64]  # (...) consecutive group steps with P(cv) > 1/2
+    steps: tuple[Step, ...]  # the last ``window`` steps, oldest first
+    starts: Starts  # the estimate (x, P) before each of ``steps``, revised by a re-run
+    pending: Pending | None  # a prior's step (None for a posterior)
+
+
+@dataclass(frozen=True)
+class Vsimm:
+    """The straight model alone, or the IMM's model group, switched by the paper's test."""
+
+    params: ImmParams = field(default_factory=ImmParams)
+    name: str = "vsimm"
+
+    @property
+    def base(self) -> FilterParams:
+        return self.params.base
+
+    @property
+    def mode_names(self) -> tuple[str, ...]:
+        return self.params.modes
+
+    @functools.cached_property
+    def straight(self) -> PaperFilter:
+        return PaperFilter(self.params.base).without_fudge()
+
+    @functools.cached_property
+    def switch_on_thresholds(self) -> Array:
+        """c of the switch-on test for 1..window values: the window at the gate's confidence."""
+        base = self.params.base
+        return maneuver.window_thresholds(base.window, base.gate_confidence)
+
+    @functools.cached_property
+    def group(self) -> Imm:
+        return Imm(self.params)
+
+    def start(self, x: Array, p: Array) -> VsimmState:
+        shape = x.shape[:-1]
+        return VsimmState(
+            x,
+            p,
+            self.straight.start(x, p),
+            self.group.start(x, p),
+            np.zeros(shape, dtype=bool),
+            maneuver.empty_window(self.params.base.window, shape),
+            np.zeros(shape, dtype=np.int64),
+            (),
+            (),
+            None,
+        )
+
+    def predict(
+        self, state: VsimmState, dt_s: float, observer_displacement_enu_m: Array
+    ) -> VsimmState:
+        disp = np.asarray(observer_displacement_enu_m, dtype=np.float64)
+        active = state.active
+        straight = (
+            self.straight.predict(state.straight, dt_s, disp) if _none(active) else state.straight
+        )
+        group = self.group.predict(state.group, dt_s, disp) if _any(active) else state.group
+        return state._replace(
+            x=_where(active, group.x, straight.x),
+            p=_where(active, group.p, straight.p),
+            straight=straight,
+            group=group,
+            pending=Pending(dt_s, disp, state.x, state.p),
+        )
+
+    def update(self, prior: VsimmState, measurement: Measurement) -> tuple[VsimmState, Report]:
+        if prior.pending is None:
+            raise ValueError("update needs a prior: call predict first")
+        window = self.params.base.window
+        thresholds = self.params.base.thresholds
+        active = prior.active
+        history = HISTORY_WINDOWS * window
+        straight, s_rep = prior.straight, None
+        if _none(active):
+            straight, s_rep = self.straight.update(prior.straight, measurement)
+        pending = prior.pending
+        steps = (*prior.steps, Step(pending.dt_s, pending.displacement_enu_m, measurement))
+        starts = (*prior.starts, (pending.x, pending.p))
+        steps, starts = steps[-history:], starts[-history:]
+        group, g_rep, sw = prior.group, None, prior.straight_window
+        majority = prior.straight_steps
+        if _any(active):
+            group, g_rep, mode_nis = self.group.update_modes(prior.group, measurement)
+            sw = _where_window(active, maneuver.push(sw, mode_nis[..., CV]), sw)
+            majority = _where(active, _majority(majority, group.mode_probabilities), majority)
+
+        # switching off: the straight mode has held the majority over a window, and its NIS
+        # passes the paper's test over it
+        off: BoolArray = FALSE if not np.ndim(active) else np.zeros_like(active)
+        if g_rep is not None:
+            quiet = (sw.filled >= window) & (maneuver.statistic(sw) < thresholds[-1])
+            off = np.asarray(active & (majority >= window) & quiet)
+        # switching on: the straight model's window fails the test at the gate's confidence
+        on: BoolArray = FALSE if not np.ndim(active) else np.zeros_like(active)
+        if s_rep is not None:
+            on = np.asarray(
+                ~active
+                & (
+                    s_rep.statistic
+                    >= self.switch_on_thresholds[np.maximum(straight.window.filled, 1) - 1]
+                )
+            )
+
+        report = _pick_report(active, g_rep, s_rep)._replace(
+            mode_probabilities=group.mode_probabilities
+        )
+        if _any(on):
+            group, sw, majority, report, starts = self._switch_on(
+                on, group, sw, majority, report, steps, starts
+            )
+        if _any(off):
+            reset = self.straight.start(group.x, group.p)
+            straight = _where_state(off, reset, straight)
+        now_active = np.asarray((active & ~off) | on)
+        x = _where(now_active, group.x, straight.x)
+        p = _where(now_active, group.p, straight.p)
+        modes = self._modes(now_active, group.mode_probabilities)
+        report = report._replace(
+            maneuver=_flag(now_active),
+            mode_probabilities=modes,
+            structure_changed=_flag(np.asarray(on | off)),
+        )
+        state = VsimmState(x, p, straight, group, now_active, sw, majority, steps, starts, None)
+        return state, report
+
+    def _switch_on(
+        self,
+        on: BoolArray,
+        group: ImmState,
+        sw: maneuver.Window,
+        majority: NDArray[np.int64],
+        report: Report,
+        steps: tuple[Step, ...],
+        starts: tuple[tuple[Array, Array], ...],
+    ) -> tuple[ImmState, maneuver.Window, NDArray[np.int64], Report, Starts]:
+        """The group, started at the oldest step kept and run over every step since, for each
+        run switching on; the kept estimates are the re-run's from then on."""
+        if not np.ndim(on):
+            return self._rerun(steps, starts)
+        group, sw, report = _copy(group), _copy(sw), _copy(report)
+        majority = majority.copy()
+        starts = tuple((x.copy(), p.copy()) for x, p in starts)
+        for i in np.flatnonzero(on).tolist():
+            g_i, sw_i, m_i, rep_i, starts_i = self._rerun(
+                tuple(Step(s.dt_s, s.displacement_enu_m[i], s.measurement.take(i)) for s in steps),
+                tuple((x[i], p[i]) for x, p in starts),
+            )
+            _put(group, i, g_i)
+            _put(sw, i, sw_i)
+            majority[i] = m_i
+            _put(report, i, rep_i)
+            for (x, p), (x_i, p_i) in zip(starts, starts_i, strict=True):
+                x[i], p[i] = x_i, p_i
+        return group, sw, majority, report, starts
+
+    def _rerun(
+        self, steps: tuple[Step, ...], starts: Starts
+    ) -> tuple[ImmState, maneuver.Window, NDArray[np.int64], Report, Starts]:
+        group = self.group
+        x0, p0 = starts[0]
+        state = group.start(x0, p0, gate_open=True)
+        sw = maneuver.empty_window(self.params.base.window, x0.shape[:-1])
+        majority = np.zeros(x0.shape[:-1], dtype=np.int64)
+        report: Report | None = None
+        revised = [starts[0]]
+        for s in steps:
+            prior = group.predict(state, s.dt_s, s.displacement_enu_m)
+            state, report, mode_nis = group.update_modes(prior, s.measurement)
+            sw = maneuver.push(sw, mode_nis[..., CV])
+            majority = _majority(majority, state.mode_probabilities)
+            revised.append((state.x, state.p))
+        assert report is not None  # steps holds at least the step being filtered
+        return state, sw, majority, report, tuple(revised[:-1])
+
+    def mode_probabilities(self, state: VsimmState) -> Array:
+        return self._modes(state.active, state.group.mode_probabilities)
+
+    @functools.cached_property
+    def _alone(self) -> Array:
+        """The mode probabilities of the straight model alone: all on ``cv``."""
+        alone = np.zeros(self.params.n_modes)
+        alone[CV] = 1.0
+        alone.setflags(write=False)
+        return alone
+
+    def _modes(self, active: BoolArray, group_mu: Array) -> Array:
+        if not active.ndim:
+            return group_mu if bool(active) else self._alone
+        return _where(active, group_mu, np.broadcast_to(self._alone, group_mu.shape))
+
+
+def _majority(count: NDArray[np.int64], mu: Array) -> NDArray[np.int64]:
+    """Consecutive steps with the straight mode holding more than half the probability."""
+    return np.asarray(np.where(mu[..., CV] > 0.5, count + 1, 0), dtype=np.int64)
+
+
+# -- selection between the structures, per run ------------------------------------------------
+
+T = TypeVar("T")
+
+
+def _any(mask: BoolArray) -> bool:
+    return bool(mask) if not mask.ndim else bool(mask.any())
+
+
+def _none(mask: BoolArray) -> bool:
+    """Not every run is on (some run needs the straight model)."""
+    return (not bool(mask)) if not mask.ndim else not bool(mask.all())
+
+
+def _flag(mask: BoolArray) -> BoolArray:
+    if np.ndim(mask):
+        return mask
+    return TRUE if bool(mask) else FALSE
+
+
+A = TypeVar("A", bound="np.ndarray[Any, Any]")
+
+
+def _where(mask: BoolArray, a: A, b: A) -> A:
+    """a where mask, else b; mask of the leading shape (one track: a Python choice)."""
+    if not np.ndim(mask):
+        return a if bool(mask) else b
+    m = mask.reshape(mask.shape + (1,) * (np.ndim(a) - mask.ndim))
+    return cast(A, np.where(m, a, b))
+
+
+def _where_window(mask: BoolArray, a: maneuver.Window, b: maneuver.Window) -> maneuver.Window:
+    return maneuver.Window(_where(mask, a.values, b.values), _where(mask, a.filled, b.filled))
+
+
+def _where_state(mask: BoolArray, a: FilterState, b: FilterState) -> FilterState:
+    return FilterState(
+        _where(mask, a.x, b.x),
+        _where(mask, a.p, b.p),
+        _where_window(mask, a.window, b.window),
+        _where(mask, a.maneuver, b.maneuver),
+    )
+
+
+def _pick_report(active: BoolArray, group: Report | None, straight: Report | None) -> Report:
+    if group is None or straight is None:
+        out = group if straight is None else straight
+        assert out is not None
+        return out
+    fields: dict[str, Any] = {
+        name: _where(active, getattr(group, name), getattr(straight, name))
+        for name in Report._fields
+        if name != "mode_probabilities"
+    }
+    return Report(mode_probabilities=group.mode_probabilities, **fields)
+
+
+def _copy(t: T) -> T:
+    """A NamedTuple (nested) with every array copied, to be written into."""
+    items: Any = t
+    fields = [_copy(v) if isinstance(v, tuple) else np.array(v, copy=True) for v in items]
+    out: T = type(t)(*fields)
+    return out
+
+
+def _put(t: Any, index: int, one: Any) -> None:
+    """Write one run's NamedTuple (nested) into row ``index`` of a copied stack."""
+    for dst, src in zip(t, one, strict=True):
+        if isinstance(dst, tuple):
+            _put(dst, index, src)
+        else:
+            dst[index] = src

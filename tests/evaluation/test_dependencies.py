@@ -1,0 +1,132 @@
+"""Dependencies point one way: ``sim`` uses ``mavtrack``, never the reverse (design.md).
+
+Only the composition roots that start processes and tools may import ``sim``: ``cli``,
+``demo``, ``bench`` and ``scenario_runs`` (the Monte Carlo runs they share). Every import
+counts, at module level or inside a function: a lazy import is still a dependency.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+from tests.conftest import ROOT
+
+MAVTRACK = ROOT / "mavtrack"
+COMPOSITION_ROOTS = ("cli.py", "demo.py", "scenario_runs.py", "bench/")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imported_modules(source: str, module: str, is_package: bool = False) -> set[str]:
+    """Every module ``source`` (the text of ``module``) imports, relative imports resolved."""
+    package = module if is_package else module.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                prefix = ".".join(base)
+                target = f"{prefix}.{node.module}" if node.module else prefix
+            else:
+                target = node.module or ""
+            out.add(target)
+            out.update(f"{target}.{alias.name}" for alias in node.names)  # a submodule, maybe
+    return out
+
+
+def imports_sim(modules: set[str]) -> set[str]:
+    return {m for m in modules if m == "sim" or m.startswith("sim.")}
+
+
+def _graph() -> dict[str, set[str]]:
+    """Module -> the project modules it imports, for mavtrack/ and sim/."""
+    files = [*MAVTRACK.rglob("*.py"), *(ROOT / "sim").rglob("*.py")]
+    files = [f for f in files if "generated" not in f.parts]
+    graph = {}
+    for f in files:
+        name = module_name(f)
+        deps = imported_modules(f.read_text(encoding="utf-8"), name, f.name == "__init__.py")
+        graph[name] = {d for d in deps if d.split(".")[0] in ("mavtrack", "sim")}
+    known = set(graph)
+    # "from .x import name" adds "pkg.x.name": keep only what is a module
+    return {m: {d for d in deps if d in known} for m, deps in graph.items()}
+
+
+def test_the_checker_sees_every_form_of_import() -> None:
+    """The rule below can fail: each form of importing sim is seen, relative ones resolved."""
+    for source in (
+        "import sim",
+        "import sim.scenario as s",
+        "from sim.scenario import truth",
+        "from sim import scenario",
+        "def f():\n    from sim.station import score\n",
+    ):
+        assert imports_sim(imported_modules(source, "mavtrack.evaluation.x")), source
+    assert not imports_sim(imported_modules("from .simulation import x", "mavtrack.evaluation.x"))
+    assert imported_modules("from ..config import A", "mavtrack.evaluation.x") >= {
+        "mavtrack.config",
+        "mavtrack.config.A",
+    }
+
+
+def test_mavtrack_imports_sim_only_in_composition_roots() -> None:
+    offenders = {}
+    for path in sorted(MAVTRACK.rglob("*.py")):
+        rel = path.relative_to(MAVTRACK).as_posix()
+        if "generated" in path.parts or rel.startswith(COMPOSITION_ROOTS):
+            continue
+        source = path.read_text(encoding="utf-8")
+        found = imports_sim(imported_modules(source, module_name(path), path.name == "__init__.py"))
+        if found:
+            offenders[rel] = sorted(found)
+    assert offenders == {}, "mavtrack must not import sim outside cli, demo, bench, scenario_runs"
+
+
+def test_evaluation_reaches_no_sim_module_and_sim_reaches_evaluation() -> None:
+    """No import cycle: sim imports evaluation, and nothing evaluation imports (transitively,
+    through any mavtrack module) is sim."""
+    graph = _graph()
+
+    def reachable(start: str) -> set[str]:
+        seen, todo = set(), [start]
+        while todo:
+            for d in graph.get(todo.pop(), set()) - seen:
+                seen.add(d)
+                todo.append(d)
+        return seen
+
+    evaluation = [m for m in graph if m.startswith("mavtrack.evaluation")]
+    assert len(evaluation) > 5
+    for m in evaluation:
+        assert not imports_sim(reachable(m)), m
+    assert "mavtrack.evaluation.montecarlo" in reachable("sim.station.scoring")
+
+
+def test_importing_evaluation_loads_no_sim_module() -> None:
+    """The same at run time, in a fresh interpreter."""
+    code = (
+        "import sys, mavtrack.evaluation, mavtrack.evaluation.compare, "
+        "mavtrack.evaluation.compare_plots, mavtrack.evaluation.sweep; "
+        "print(sorted(m for m in sys.modules if m == 'sim' or m.startswith('sim.')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[]"
+
+
+def test_station_scoring_uses_no_estimator() -> None:
+    """The station scores what it received: it builds no filter result of its own."""
+    path = ROOT / "sim" / "station" / "scoring.py"
+    modules = imported_modules(path.read_text(encoding="utf-8"), "sim.station.scoring")
+    assert not {m for m in modules if m.startswith("mavtrack.filter")}
+    assert "mavtrack.evaluation" in modules
