@@ -35,6 +35,7 @@ def _compare(args: argparse.Namespace) -> int:
     from .evaluation.compare import comparison_json, format_comparison
     from .scenario_runs import compare
 
+    args.files = _scenario_files(args.files, args.set)
     if args.sweep is not None:
         return _sweep(args)
     reports: list[dict[str, object]] = []
@@ -50,6 +51,29 @@ def _compare(args: argparse.Namespace) -> int:
     if args.json is not None:
         _write_json(args.json, reports)
     return 0
+
+
+def _scenario_files(files: list[Path], overrides: list[str]) -> list[Path]:
+    """The scenarios among ``files``, each checked before any run starts (a bad one stops the
+    command at once, not after the others have run); the tracker's own configuration, which a
+    glob like ``config/*.toml`` takes in, is skipped with a note."""
+    import tomllib
+
+    tracker_tables = set(TrackerConfig.model_fields)
+    scenarios: list[Path] = []
+    for file in files:
+        try:
+            tables = set(tomllib.loads(Path(file).read_text()))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            tables = set()  # load_scenario reports it, naming the file
+        if tables and tables <= tracker_tables:
+            print(f"skipping {file}: a tracker configuration, not a scenario", file=sys.stderr)
+            continue
+        load_scenario(file, overrides)
+        scenarios.append(file)
+    if not scenarios:
+        raise ConfigError("no scenario among the files given")
+    return scenarios
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim import scenario
 from sim.scenario import (
     MonteCarloData,
     measurement_times_s,
     monte_carlo,
     sensor_noise,
-    target_mover,
     truth,
 )
 
@@ -49,7 +49,7 @@ METHODS = ("paper", "imm", "vsimm")  # what `mavtrack compare` runs on the same 
 
 def maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]:
     """(start_s, end_s) of every true target maneuver, in time order."""
-    return target_mover(cfg).maneuver_intervals_s()
+    return scenario.maneuver_intervals_s(cfg)
 
 
 def scenario_truth(cfg: ScenarioConfig, data: MonteCarloData) -> ScenarioTruth:

@@ -44,7 +44,7 @@ of W/2 or less between two maneuvers joins them, then a maneuver shorter than W/
 For one bad fix reaches only the windows with an end on it, runs as long as the fixes' spacing,
 while any change whose window mean passes a threshold makes a run about a window long. A window
 centred on a maneuver twice the threshold finds it exactly; a harder one is found up to W/2
-early and late, a gentler one late and early by as much.
+early and ends up to W/2 late, a gentler one is found late and ends early.
 """
 
 from __future__ import annotations
@@ -205,6 +205,6 @@ def load_recorded_target(
     turn = (
         enu_rotation(here.lat_deg, here.lon_deg) @ enu_rotation(o.latitude_deg, o.longitude_deg).T
     )
-    displacement = (pos0 - at_start)
+    displacement = (pos0 - at_start) @ turn.T
     velocity = vel0 @ turn.T
     return RecordedTarget(rec, start_s, duration_s, times, displacement, velocity)

@@ -123,7 +123,8 @@ def maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]
     as :meth:`sim.recorded_target.RecordedTarget.maneuver_intervals_s` finds them. Maneuvers
     that overlap or touch (one begins as or before another ends: no straight flight between
     them) are merged into one; a change to the value already held (zero length) does nothing
-    and is no maneuver; ends are clipped to the run's duration.
+    and is no maneuver; one that begins after the run is dropped, and one still under way at
+    its end keeps its true end (so that no step of the run counts as after it).
     """
     recorded = recorded_target(cfg)
     if recorded is None:
@@ -141,11 +142,11 @@ def maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]
 def merge_intervals(
     intervals: tuple[tuple[float, float], ...], end_s: float
 ) -> tuple[tuple[float, float], ...]:
-    """Sorted, overlapping or touching ones merged, zero-length ones dropped, clipped to
-    [0, end_s]."""
+    """Sorted, overlapping or touching ones merged, zero-length ones and those starting at or
+    after ``end_s`` dropped, starts clipped at 0; an end past ``end_s`` is kept."""
     merged: list[tuple[float, float]] = []
-    for start, end in sorted((max(a, 0.0), min(b, end_s)) for a, b in intervals):
-        if end <= start:
+    for start, end in sorted((max(a, 0.0), b) for a, b in intervals):
+        if end <= start or start >= end_s:
             continue
         if merged and start <= merged[-1][1]:
             merged[-1] = (merged[-1][0], max(merged[-1][1], end))

@@ -72,3 +72,31 @@ def test_replay_of_a_recording_without_measurements(tmp_path: Path, capsys) -> N
     assert "no target measurements" in captured.err
     summary = json.loads((tmp_path / "r.json").read_text())
     assert summary["messages_by_type"] == {"HEARTBEAT": 1} and summary["estimates"] == []
+
+
+def test_compare_over_the_config_glob_skips_the_tracker_file(tmp_path: Path, capsys) -> None:
+    """`mavtrack compare config/*.toml` takes in tracker.toml: skipped with a note, and every
+    method of every scenario is in the JSON."""
+    out = tmp_path / "out.json"
+    files = [str(CONFIG_DIR / "tracker.toml"), str(CONFIG_DIR / "scenario1.toml")]
+    argv = ["compare", *files, "--runs", "2", "--set", "run.duration_s=320", "--json", str(out)]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert "skipping" in captured.err and "tracker.toml" in captured.err
+    reports = json.loads(out.read_text())
+    assert [(r["scenario"], r["method"]) for r in reports] == [
+        ("scenario1", "paper"),
+        ("scenario1", "imm"),
+        ("scenario1", "vsimm"),
+    ]
+
+
+def test_compare_checks_every_file_before_running_any(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text((CONFIG_DIR / "scenario1.toml").read_text().replace("[run]", "[rnu]"))
+    argv = ["compare", str(CONFIG_DIR / "scenario1.toml"), str(bad), "--runs", "2"]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert "bad.toml" in captured.err and "summary" not in captured.out  # nothing ran
+    assert main(["compare", str(CONFIG_DIR / "tracker.toml")]) == 2
+    assert "no scenario" in capsys.readouterr().err

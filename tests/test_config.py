@@ -191,3 +191,179 @@ def test_scenarios_do_not_repeat_the_estimators_defaults() -> None:
             f"imm.{k}" for k, v in table.get("imm", {}).items() if defaults["imm"].get(k) == v
         ]
         assert not repeated, f"{path.name} repeats defaults {repeated}"
+
+
+# --- speed changes, observer climbs, recorded targets ------------------------------------------
+
+SCENARIO7 = CONFIG_DIR / "scenario7_speed_climb.toml"
+
+
+def test_the_speed_climb_scenario_has_its_new_keys() -> None:
+    cfg = load_scenario(SCENARIO7)
+    assert [(c.start_s, c.speed_mps, c.acceleration_mps2) for c in cfg.target.speed_changes] == [
+        (150.0, 250.0, 2.0),
+        (350.0, 150.0, 2.5),
+    ]
+    assert [(c.start_s, c.pitch_deg) for c in cfg.observer.pitch_changes] == [(100, 80), (300, 90)]
+    assert cfg.observer.speed_changes[0].speed_mps == 40.0
+    assert cfg.target.recording is None and cfg.target.recording_start_s == 0.0
+    # a dumped scenario (the truth file's JSON) holds every key, and validates again
+    assert ScenarioConfig.model_validate_json(cfg.model_dump_json()) == cfg
+
+
+SPEED = "target.speed_changes=[{start_s=1.0, "
+OBSERVER_PITCH = "observer.pitch_changes=[{start_s="
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            SPEED + "speed_mps=10.0, acceleration_mps2=0.0}]",
+            r"target\.speed_changes\.0\.acceleration_mps2: Input should be greater than 0 "
+            r"\(got 0\.0\)",
+        ),
+        (
+            SPEED + "speed_mps=10.0, acceleration_mps2=inf}]",
+            r"target\.speed_changes\.0\.acceleration_mps2: Input should be a finite number",
+        ),
+        (
+            SPEED + "speed_mps=10.0, acceleration_mps2=2000.0}]",
+            r"acceleration_mps2: Input should be less than or equal to 1000",
+        ),
+        (
+            SPEED + "speed_mps=-5.0, acceleration_mps2=1.0}]",
+            r"target\.speed_changes\.0\.speed_mps: Input should be greater than or equal to 0",
+        ),
+        (
+            SPEED + "speed_mps=nan, acceleration_mps2=1.0}]",
+            r"target\.speed_changes\.0\.speed_mps: Input should be a finite number",
+        ),
+        (SPEED + "speed_mps=5.0, accel_mps2=1.0}]", r"speed_changes\.0\.accel_mps2: unknown key"),
+        (SPEED + "speed_mps=5.0}]", r"speed_changes\.0\.acceleration_mps2: Field required"),
+        (
+            "target.speed_changes=[{start_s=700.0, speed_mps=5.0, acceleration_mps2=1.0}]",
+            r"must start before run\.duration_s \(600\.0\): not so in target\.speed_changes",
+        ),
+        (
+            "observer.speed_changes=[{start_s=10.0, speed_mps=50.0, acceleration_mps2=1.0},"
+            " {start_s=20.0, speed_mps=30.0, acceleration_mps2=1.0}]",
+            r"observer\.speed_changes: the one at 20\.0 s begins before the last ends \(30 s\)",
+        ),
+        (
+            OBSERVER_PITCH + "10.0, pitch_deg=60.0, pitch_rate_dps=1.0},"
+            " {start_s=20.0, pitch_deg=90.0, pitch_rate_dps=1.0}]",
+            r"observer\.pitch_changes: the one at 20\.0 s begins before the last ends \(40 s\)",
+        ),
+        (
+            OBSERVER_PITCH + "10.0, pitch_deg=190.0, pitch_rate_dps=1.0}]",
+            r"observer\.pitch_changes\.0\.pitch_deg: Input should be less than or equal to 180",
+        ),
+        (
+            OBSERVER_PITCH + "601.0, pitch_deg=80.0, pitch_rate_dps=1.0}]",
+            r"not so in observer\.pitch_changes",
+        ),
+    ],
+)
+def test_speed_and_pitch_changes_are_validated(override: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message) as info:
+        load_scenario(SCENARIO7, [override])
+    assert str(SCENARIO7) in str(info.value)
+
+
+_PLACEMENT_KEYS = {
+    "initial_range_m",
+    "initial_bearing_deg",
+    "initial_elevation_deg",
+    "velocity_noise_mps2",
+}
+
+
+def recorded(tmp_path: Path, target_extra: str) -> Path:
+    """scenario2 in tmp_path/rec/ with its target's synthetic motion replaced by
+    ``target_extra`` (its placement kept)."""
+    text = (CONFIG_DIR / "scenario2.toml").read_text()
+    head, rest = text.split("[target]\n", 1)
+    target, tail = rest.split("\n[", 1)
+    tail = tail.split("[sensor]", 1)[1]  # [target.maneuver] goes with the synthetic motion
+    keep = [ln for ln in target.splitlines() if ln.split("=")[0].strip() in _PLACEMENT_KEYS]
+    path = tmp_path / "rec" / "s.toml"
+    path.parent.mkdir(exist_ok=True)
+    body = "\n".join(keep)
+    path.write_text(f"{head}[target]\n{body}\n{target_extra}\n\n[sensor]{tail}")
+    return path
+
+
+def test_a_recorded_target_validates_and_its_path_is_made_absolute(tmp_path: Path) -> None:
+    cfg = load_scenario(recorded(tmp_path, 'recording = "logs/flight.tlog"'))
+    t = cfg.target
+    assert t.recording == str((tmp_path / "rec" / "logs" / "flight.tlog").resolve())
+    assert (t.speed_mps, t.course_deg, t.maneuver, t.recording_system_id) == (None,) * 4
+    assert (t.recording_start_s, t.recording_maneuver_window_s) == (0.0, 3.0)
+    assert (t.recording_maneuver_turn_rate_dps, t.recording_maneuver_acceleration_mps2) == (1, 1)
+    absolute = load_scenario(recorded(tmp_path, 'recording = "/x/y.tlog"'))
+    assert absolute.target.recording == "/x/y.tlog"
+    # an override's relative path is taken from the file's directory too
+    path = recorded(tmp_path, 'recording = "a.tlog"')
+    over = load_scenario(path, ['target.recording="b.tlog"'])
+    assert over.target.recording == str((tmp_path / "rec" / "b.tlog").resolve())
+    # a dumped scenario (the truth file's JSON) holds every key, and validates again
+    assert ScenarioConfig.model_validate_json(cfg.model_dump_json()) == cfg
+
+
+REC = 'recording = "f.tlog"\n'
+
+
+@pytest.mark.parametrize(
+    ("target_extra", "message"),
+    [
+        (
+            REC + "speed_mps = 100.0\ncourse_deg = 3.0",
+            r"target: Value error, target\.speed_mps, target\.course_deg: not used with "
+            r"target\.recording",
+        ),
+        (REC + "pitch_deg = 80.0", r"target\.pitch_deg: not used with target\.recording"),
+        (
+            REC + "[[target.speed_changes]]\nstart_s = 1.0\nspeed_mps = 1.0\n"
+            "acceleration_mps2 = 1.0",
+            r"target\.speed_changes: not used with target\.recording",
+        ),
+        (
+            "speed_mps = 100.0\ncourse_deg = 3.0\nrecording_start_s = 5.0",
+            r"target\.recording_start_s: only used with target\.recording",
+        ),
+        (
+            "speed_mps = 100.0\ncourse_deg = 3.0\nrecording_maneuver_window_s = 5.0",
+            r"target\.recording_maneuver_window_s: only used with target\.recording",
+        ),
+        ("", r"target\.speed_mps, target\.course_deg: required \(unless target\.recording"),
+        ("speed_mps = 100.0", r"target\.course_deg: required \(unless target\.recording"),
+        ('recording = ""', r"target\.recording: String should have at least 1 character"),
+        ('recording = "  "', r"target\.recording: Value error, must be a file's path"),
+        ("recording = 5", r"target\.recording: Input should be a valid string"),
+        (REC + "recording_system_id = 0", r"recording_system_id: Input should be greater than or"),
+        (REC + "recording_system_id = 256", r"recording_system_id: Input should be less than or"),
+        (REC + "recording_start_s = -1.0", r"recording_start_s: Input should be greater than or"),
+        (REC + "recording_start_s = inf", r"recording_start_s: Input should be a finite number"),
+        (
+            REC + "recording_maneuver_turn_rate_dps = 0.0",
+            r"target\.recording_maneuver_turn_rate_dps: Input should be greater than 0",
+        ),
+        (
+            REC + "recording_maneuver_acceleration_mps2 = nan",
+            r"target\.recording_maneuver_acceleration_mps2: Input should be a finite number",
+        ),
+        (
+            REC + "recording_maneuver_window_s = 7200.0",
+            r"target\.recording_maneuver_window_s: Input should be less than or equal to 3600",
+        ),
+        (REC + "recording_id = 1", r"target\.recording_id: unknown key"),
+    ],
+)
+def test_recorded_target_keys_are_validated(
+    tmp_path: Path, target_extra: str, message: str
+) -> None:
+    path = recorded(tmp_path, target_extra)
+    with pytest.raises(ConfigError, match=message) as info:
+        load_scenario(path)
+    assert str(path) in str(info.value)

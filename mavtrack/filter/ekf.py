@@ -2,7 +2,7 @@
 
 Every function takes and returns arrays; nothing is stored. They work on one state ``x`` (6,)
 with ``P`` (6, 6) or on a stack of states (N, 6) with (N, 6, 6), which is how
-:mod:`mavtrack.filter.batch` runs many Monte Carlo runs at once.
+:mod:`mavtrack.filter.monte_carlo` runs many Monte Carlo runs at once.
 
 Speed (``mavtrack bench``): numpy's per-call overhead (about a microsecond) dominates on 6x6
 arrays, so one track takes a scalar path (plain floats for h, H, S^-1 and the innovation,

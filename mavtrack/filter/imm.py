@@ -36,6 +36,7 @@ from .ekf import update
 from .estimator import FALSE, TRUE, Report
 from .imm_params import CV, ImmParams
 from .linalg import (
+    det_symmetric_3x3_one,
     inverse_symmetric_3x3_one,
     log_det_spd,
     mahalanobis_sq,
@@ -174,7 +175,7 @@ class Imm:
             x_upd[j], p_upd[j] = upd.x, upd.p
             nu[j], s[j] = upd.innovation, upd.innovation_cov
             mode_nis[j] = float(upd.nis)
-            log_l[j] = -0.5 * (mode_nis[j] + math.log(_det3(upd.innovation_cov)))
+            log_l[j] = -0.5 * (mode_nis[j] + math.log(det_symmetric_3x3_one(upd.innovation_cov)))
         nu_bar, s_bar = moments(c, nu, s)
         (a, b, cc), (_, d, e), (_, _, f) = s_bar.tolist()
         nis = quadratic_form_3(inverse_symmetric_3x3_one(a, b, cc, d, e, f), *nu_bar.tolist())
@@ -204,8 +205,3 @@ class Imm:
     def mode_probabilities(self, state: ImmState) -> Array:
         return state.mode_probabilities
 
-
-def _det3(s: Array) -> float:
-    (a, b, c), (_, d, e), (_, _, f) = s.tolist()
-    det: float = a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d)
-    return det

@@ -310,6 +310,10 @@ class TrackerPipeline:
         measurement = range_bearing_elevation(z, r, rotation)
         out: TrackOutput = track.process(time_s, measurement, own.position_enu_m)
         v.tracks.measured(m.target_id)
+        if out.structure_changed:  # the VSIMM switched its maneuver model group
+            kind = "maneuver_group_on" if out.maneuver else "maneuver_group_off"
+            self.lifecycle[kind] += 1
+            events.append(Event(kind, key, m.target_id, time_s))
         if not track.healthy():
             v.tracks.remove(m.target_id)
             events.append(Event("track_diverged", key, m.target_id, time_s, "covariance"))

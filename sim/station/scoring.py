@@ -17,7 +17,7 @@ from mavtrack.config import ScenarioConfig
 from mavtrack.evaluation import Estimates, ScenarioResult, ScenarioTruth, evaluate
 from mavtrack.geodesy import enu_rotation, geodetic_to_enu
 
-from ..scenario import target_mover
+from ..scenario import maneuver_intervals_s
 from ..truth_csv import TruthRecord
 from .estimate import DEG_E7, StationEstimate
 
@@ -205,4 +205,4 @@ def _evaluate(
 
 def _maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]:
     """(start_s, end_s) of the scenario's true target maneuvers, in time order."""
-    return target_mover(cfg).maneuver_intervals_s()
+    return maneuver_intervals_s(cfg)

@@ -1,5 +1,6 @@
 """Regenerate the truth regression: the true paths of the scenarios that existed before speed
-changes, observer climbs and recorded targets, checked exactly by tests/sim/test_truth_regression.py.
+changes, observer climbs and recorded targets, checked exactly by
+tests/sim/test_truth_regression.py.
 
     python -m tests.data.make_truth_regression
 

@@ -91,25 +91,29 @@ def test_an_overconfident_filter_is_above_the_band(scenario2: ScenarioConfig) ->
     assert c.nees.summary()["median"] > c.nees.band[1]  # type: ignore[operator]
 
 
-def test_compare_runs_both_methods_on_the_same_measurements(scenario1: ScenarioConfig) -> None:
+def test_compare_runs_every_method_on_the_same_measurements(scenario1: ScenarioConfig) -> None:
     cfg = short(scenario1, 360.0)
     comp = compare(cfg, 4, 7)
-    assert list(comp.methods) == ["paper", "imm"]
+    assert list(comp.methods) == ["paper", "imm", "vsimm"]
     paper, imm = comp.methods["paper"].result, comp.methods["imm"].result
     assert paper.truth is imm.truth  # drawn once: the same runs, so the same measurements
     assert comp.methods["paper"].mode_probabilities is None
     reports = comparison_json(comp)
-    assert [r["method"] for r in reports] == ["paper", "imm"]
+    assert [r["method"] for r in reports] == ["paper", "imm", "vsimm"]
     for rep, m in zip(reports, comp.methods.values(), strict=True):
         base = to_json(m.result)
         assert set(base) < set(rep) and rep["scenario"] == "scenario1"
         assert rep["convergence"] == base["convergence"]
         assert len(rep["bound"]["velocity_mps"]) == len(rep["rmse"]["time_s"])
         assert set(rep["consistency"]) == {"nees", "nis"}
-    modes = reports[1]["mode_probabilities"]
-    assert set(modes) == {"cv", "right", "left"}
+    for r in reports[1:]:
+        assert set(r["mode_probabilities"]) == {"cv", "right", "left"}
+    # the VSIMM runs the straight model alone until the turn (at 300 s): all on "cv"
+    vsimm_cv = np.array(reports[2]["mode_probabilities"]["cv"][2:250], dtype=float)
+    assert (vsimm_cv == 1.0).all()
     text = format_comparison(comp)
     assert "--- method: paper" in text and "--- method: imm" in text and "summary" in text
+    assert "--- method: vsimm" in text
     with pytest.raises(ValueError, match="unknown method"):
         compare(cfg, 2, 1, ("kalman",))
 
@@ -137,8 +141,10 @@ def test_cli_compare_writes_a_list_per_scenario_and_method(
     assert [(d["scenario"], d["method"]) for d in data] == [
         ("scenario2", "paper"),
         ("scenario2", "imm"),
+        ("scenario2", "vsimm"),
         ("scenario6_observer_turn", "paper"),
         ("scenario6_observer_turn", "imm"),
+        ("scenario6_observer_turn", "vsimm"),
     ]
     assert all(d["runs"] == 2 for d in data)
 

@@ -61,8 +61,10 @@ def test_each_value_reaches_the_filter_and_the_runs_are_the_same() -> None:
     assert [(r["sweep"]["value"], r["method"]) for r in reports] == [
         (60, "paper"),
         (60, "imm"),
+        (60, "vsimm"),
         (6000, "paper"),
         (6000, "imm"),
+        (6000, "vsimm"),
     ]
     text = format_sweep(sweep, comps).splitlines()
     assert text[0].startswith("=== sweep of filter.imm.sojourn_cv_s on scenario2 (3 runs")
@@ -70,8 +72,10 @@ def test_each_value_reaches_the_filter_and_the_runs_are_the_same() -> None:
     assert [line.split()[:2] for line in text[2:]] == [
         ["60", "paper"],
         ["60", "imm"],
+        ["60", "vsimm"],
         ["6000", "paper"],
         ["6000", "imm"],
+        ["6000", "vsimm"],
     ]
 
 
@@ -84,7 +88,7 @@ def test_cli_sweep_writes_every_value_and_its_figure(
     assert code == 0
     assert "=== sweep of filter.imm.turn_rate_dps on scenario2" in capsys.readouterr().out
     data = json.loads(out.read_text())
-    assert [d["sweep"] for d in data][::2] == [
+    assert [d["sweep"] for d in data][::3] == [
         {"key": "filter.imm.turn_rate_dps", "value": 2.0},
         {"key": "filter.imm.turn_rate_dps", "value": 4.0},
     ]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -40,23 +42,41 @@ def full(t: tuple[float, float, float, float, float, float]) -> np.ndarray:
     return np.array([[a, b, c], [b, d, e], [c, e, f]])
 
 
+def exact_inverse(s: np.ndarray) -> np.ndarray:
+    """S^-1 in exact rational arithmetic from S's float entries, rounded once at the end."""
+    a = [[Fraction(float(v)) for v in row] for row in s]
+
+    def cofactor(i: int, j: int) -> Fraction:
+        r = [k for k in range(3) if k != i]
+        c = [k for k in range(3) if k != j]
+        sign = 1 if (i + j) % 2 == 0 else -1
+        return sign * (a[r[0]][c[0]] * a[r[1]][c[1]] - a[r[0]][c[1]] * a[r[1]][c[0]])
+
+    det = sum(a[0][j] * cofactor(0, j) for j in range(3))
+    return np.array([[float(cofactor(j, i) / det) for j in range(3)] for i in range(3)])
+
+
 @settings(max_examples=200, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_one_track_inverse_equals_the_stack_and_numpys(seed: int) -> None:
     rng = np.random.default_rng(seed)
     s, d = spd(rng, 3, (8,))
     stacked = inverse_symmetric_3x3(s)
-    reference = np.linalg.inv(s)
     for i in range(8):
         one = full(inverse_symmetric_3x3_one(*upper(s[i])))
         # the same cofactor arithmetic: equal to the last bit, and to one matrix alone
         np.testing.assert_array_equal(one, stacked[i])
         np.testing.assert_array_equal(inverse_symmetric_3x3(s[i]), stacked[i])
-        # and the inverse, in the scaled frame D S^-1 D = C^-1 (cond(C) <= 100)
-        scaled, scaled_ref = d[i][:, None] * one * d[i], d[i][:, None] * reference[i] * d[i]
-        np.testing.assert_allclose(scaled, scaled_ref, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(scaled @ (s[i] / d[i][:, None] / d[i]), np.eye(3), atol=1e-12)
         assert np.array_equal(one, one.T)  # exactly symmetric
+        # and the inverse, compared in the scaled frame D S^-1 D = C^-1 (cond(C) <= 100):
+        # against the exact inverse of S, and numpy's of the well-scaled C (numpy's own of the
+        # badly scaled S is the less accurate of the two, by its pivoting)
+        c = s[i] / d[i][:, None] / d[i]
+        cond = np.linalg.cond(c)
+        scaled = d[i][:, None] * one * d[i]
+        exact = d[i][:, None] * exact_inverse(s[i]) * d[i]
+        np.testing.assert_allclose(scaled, exact, rtol=0, atol=1e-14 * cond * np.abs(exact).max())
+        np.testing.assert_allclose(scaled, np.linalg.inv(c), rtol=0, atol=1e-13 * cond**2)
 
 
 def test_inverse_of_a_known_matrix() -> None:
@@ -64,6 +84,12 @@ def test_inverse_of_a_known_matrix() -> None:
     expected = np.array([[14.0, -6.0, 2.0], [-6.0, 12.0, -4.0], [2.0, -4.0, 16.0]]) / 44.0
     np.testing.assert_allclose(full(inverse_symmetric_3x3_one(*upper(s))), expected, rtol=1e-15)
     np.testing.assert_allclose(inverse_symmetric_3x3(s), expected, rtol=1e-15)
+    # well-scaled matrices: numpy's inverse directly
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=(50, 3, 3))
+    many = a @ np.swapaxes(a, -1, -2) + np.eye(3)
+    np.testing.assert_allclose(inverse_symmetric_3x3(many), np.linalg.inv(many), rtol=1e-10,
+                               atol=1e-12)  # fmt: skip
 
 
 @settings(max_examples=100, deadline=None)
@@ -91,9 +117,7 @@ def test_log_det_of_spd_matrices() -> None:
 def direct_moments(w: np.ndarray, xs: np.ndarray, ps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """sum w x_i and sum w (P_i + (x_i - x)(x_i - x)^T), component by component."""
     x = sum(wi * xi for wi, xi in zip(w, xs, strict=True))
-    p = sum(
-        wi * (pi + np.outer(xi - x, xi - x)) for wi, xi, pi in zip(w, xs, ps, strict=True)
-    )
+    p = sum(wi * (pi + np.outer(xi - x, xi - x)) for wi, xi, pi in zip(w, xs, ps, strict=True))
     return np.asarray(x), np.asarray(p)
 
 

@@ -166,10 +166,11 @@ def test_rotated_sensor_model_chain_rule(x: np.ndarray, angle: float, axis: int)
 
 
 def test_rotated_initiation_inverts_the_rotation() -> None:
+    from mavtrack.filter import range_bearing_elevation
     from mavtrack.filter.initiation import single_point
 
     c = rotation(np.array([1.0, 2.0, 3.0]), 0.02)
     rel_state = np.array([30_000.0, -80_000.0, 500.0])
     z = measure(np.r_[0, 0, 0, c @ rel_state])
-    x, _ = single_point(z, np.diag([100.0, 1e-6, 1e-6]), 300.0, c)
+    x, _ = single_point(range_bearing_elevation(z, np.diag([100.0, 1e-6, 1e-6]), c), 300.0)
     np.testing.assert_allclose(x[3:], rel_state, rtol=1e-12)

@@ -6,8 +6,15 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mavtrack.filter import FilterParams, measure, measurement_noise, start, step
-from mavtrack.filter.ekf import inverse_symmetric_3x3, predict, predict_relative, update
+from mavtrack.filter import (
+    FilterParams,
+    PaperFilter,
+    measure,
+    measurement_noise,
+    range_bearing_elevation,
+)
+from mavtrack.filter.ekf import predict, predict_relative, update
+from mavtrack.filter.linalg import inverse_symmetric_3x3
 from mavtrack.filter.models import observer_control, process_noise, transition_matrix
 from tests.strategies import states
 
@@ -53,8 +60,12 @@ def test_one_track_equals_the_stack(
     assert np.array_equal(pp1, pp1.T)
     # update: one track against a stack of one, same inputs
     z = measure(xp1) + np.array([7.0, 0.003, -0.002])
-    one = update(xp1, pp1, z, R, rot)
-    many = update(xp1[None], pp1[None], z[None], R[None], None if rot is None else rot[None])
+    one = update(xp1, pp1, range_bearing_elevation(z, R, rot))
+    many = update(
+        xp1[None],
+        pp1[None],
+        range_bearing_elevation(z[None], R[None], None if rot is None else rot[None]),
+    )
     np.testing.assert_allclose(one.x, many.x[0], rtol=1e-12, atol=1e-9)
     scale = np.abs(many.p[0]).max()
     np.testing.assert_allclose(one.p, many.p[0], rtol=1e-9, atol=1e-12 * scale)
@@ -76,9 +87,11 @@ def test_cofactor_inverse_is_the_inverse() -> None:
 def test_step_decisions_and_window_equal_between_paths() -> None:
     """A run with a gate rejection and a declared maneuver gives the same flags both ways."""
     params = FilterParams(sigma_w_mps2=0.5)
+    pf = PaperFilter(params)
     x = np.array([0.0, -400.0, 0.0, 0.0, 20_000.0, 0.0])
-    one = start(x, covariance(1), params)
-    many = start(x[None], covariance(1)[None], params)
+    one = pf.start(x, covariance(1))
+    many = pf.start(x[None], covariance(1)[None])
+    gated, declared = [], []
     rng = np.random.default_rng(2)
     truth = x.copy()
     for k in range(40):
@@ -89,13 +102,26 @@ def test_step_decisions_and_window_equal_between_paths() -> None:
         if k == 5:
             z = z + np.array([3000.0, 0.0, 0.0])  # an outlier
         d = np.array([20.0, 0.0, 0.0])
-        one, r1 = step(one, 1.0, z, R, d, params, rotation(0.001))
-        many, rm = step(many, 1.0, z[None], R[None], d[None], params, rotation(0.001)[None])
+        prior1 = pf.predict(one, 1.0, d)
+        priorm = pf.predict(many, 1.0, d[None])
+        np.testing.assert_allclose(prior1.x, priorm.x[0], rtol=1e-12, atol=1e-8)
+        np.testing.assert_allclose(prior1.p, priorm.p[0], rtol=1e-10, atol=1e-8)
+        one, r1 = pf.update(prior1, range_bearing_elevation(z, R, rotation(0.001)))
+        many, rm = pf.update(
+            priorm, range_bearing_elevation(z[None], R[None], rotation(0.001)[None])
+        )
         for a, b in zip(r1, rm, strict=True):
+            assert np.shape(a) == np.shape(b)[1:]
             np.testing.assert_allclose(
                 np.asarray(a, dtype=float), np.asarray(b[0], dtype=float), rtol=1e-9
             )
         np.testing.assert_allclose(one.x, many.x[0], rtol=1e-12, atol=1e-8)
         np.testing.assert_allclose(one.window.values, many.window.values[0], rtol=1e-9)
         assert int(one.window.filled) == int(many.window.filled[0])
+        assert bool(one.maneuver) == bool(many.maneuver[0])
+        gated.append(bool(r1.gated))
+        declared.append(bool(r1.maneuver))
     assert int(one.window.filled) == params.window
+    # the outlier, and the turn's first measurement, which also fires the window (gate open)
+    assert [k for k, g in enumerate(gated) if g] == [5, 23]
+    assert declared[23] and all(declared[24:])

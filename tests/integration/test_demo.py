@@ -125,3 +125,34 @@ def test_demo_runs_the_imm_tracker(tmp_path: Path) -> None:
     assert result.matches_recording is True  # the paper's filter would not replay to these
     with pytest.raises(ConfigError, match=r"filter\.method"):
         run_demo(scenario, speed=25.0, outdir=out, tracker_set=('filter.method="kalman"',))
+
+
+def test_demo_runs_the_vsimm_tracker_and_reports_its_switches(tmp_path: Path) -> None:
+    """The variable-structure IMM live: three processes, the turn switches its model group on
+    and the straight leg after it off again; the switches are counted by the tracker, the
+    station sees one-hot probabilities while the straight model runs alone, and the tracker's
+    recording replays to the same estimates."""
+    from mavtrack.config import from_overrides
+    from mavtrack.mavlink import TlogReader
+
+    tracker_set = ('filter.method="vsimm"',)
+    out = tmp_path / "demo"
+    scenario = short_scenario_file(tmp_path, 200.0, 100.0)
+    assert run_demo(scenario, speed=25.0, outdir=out, tracker_set=tracker_set) == 0
+    summary = json.loads((out / "demo.json").read_text())
+    lifecycle = summary["counters"]["serve"]["lifecycle"]
+    assert lifecycle.get("maneuver_group_on", 0) >= 1
+    assert lifecycle.get("maneuver_group_off", 0) >= 1
+    estimates = [
+        rec.message
+        for rec in TlogReader(out / "station.tlog")
+        if rec.message.get_type() == "MAVTRACK_TRACK_ESTIMATE"
+    ]
+    assert len(estimates) == 201
+    probs = np.array([m.mode_probability[:3] for m in estimates[1:]])
+    straight_alone = (probs == [1.0, 0.0, 0.0]).all(axis=1)
+    assert straight_alone[:90].all()  # before the turn at 100 s: the straight model alone
+    assert not straight_alone[100:140].all()  # the group ran in or after the turn
+    assert straight_alone[-10:].all()  # and is off again on the straight leg after it
+    result = replay(out / "tracker.tlog", from_overrides(TrackerConfig, tracker_set))
+    assert result.matches_recording is True

@@ -232,7 +232,7 @@ def test_a_slow_target_turning_is_no_maneuver_below_the_speed_floor(tmp_path: Pa
 
 @pytest.mark.parametrize(
     ("position_error", "velocity_error"),
-    [((0.0, 0.0, 0.0), (4.0, 0.0, 0.0)), ((3.0, -2.0, 1.0), (0.0, 0.0, 0.0))],
+    [((0.0, 0.0, 0.0), (30.0, 0.0, 0.0)), ((3.0, -2.0, 1.0), (0.0, 0.0, 0.0))],
     ids=["velocity", "position"],
 )
 def test_one_bad_fix_is_no_maneuver(

@@ -260,23 +260,21 @@ def test_maneuver_intervals_of_the_shipped_scenarios(
     np.testing.assert_allclose(np.asarray(got).reshape(-1, 2), np.asarray(expected).reshape(-1, 2))
 
 
-def test_maneuver_intervals_merge_touching_drop_no_ops_and_clip_to_the_run() -> None:
+def test_maneuver_intervals_merge_touching_drop_no_ops_and_keep_true_ends() -> None:
     cfg = load_scenario(
         CONFIG_DIR / "scenario1.toml",
         [
-            "run.duration_s=320",  # the 33 s turn at 300 s ends past the run: clipped to 320
+            "run.duration_s=320",  # the 33 s turn at 300 s ends past the run, at its true end
             "target.pitch_changes=[{start_s=100.0, pitch_deg=80.0, pitch_rate_dps=1.0},"
             " {start_s=110.0, pitch_deg=90.0, pitch_rate_dps=1.0},"  # touches: one with the first
             " {start_s=200.0, pitch_deg=90.0, pitch_rate_dps=1.0}]",  # a no-op: no maneuver
             "target.speed_changes=[{start_s=105.0, speed_mps=420.0, acceleration_mps2=1.0}]",
         ],
     )
-    assert maneuver_intervals_s(cfg) == ((100.0, 125.0), (300.0, 320.0))
+    assert maneuver_intervals_s(cfg) == ((100.0, 125.0), (300.0, 300.0 + 100.0 / 3.0))
     assert target_mover(cfg).turn_interval_s() == (100.0, 300.0 + 100.0 / 3.0)
-    assert merge_intervals(((5.0, 7.0), (1.0, 2.0), (2.0, 3.0), (6.0, 9.0), (4.0, 4.0)), 8.0) == (
-        (1.0, 3.0),
-        (5.0, 8.0),
-    )
+    intervals = ((5.0, 7.0), (1.0, 2.0), (2.0, 3.0), (6.0, 9.0), (4.0, 4.0), (8.0, 9.0))
+    assert merge_intervals(intervals, 8.0) == ((1.0, 3.0), (5.0, 9.0))  # (8, 9) starts at the end
 
 
 def test_config_refuses_overlapping_speed_changes(tmp_path: Path) -> None:
