@@ -13,6 +13,8 @@ configuration in, plain arrays out.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from sim import scenario
@@ -53,14 +55,11 @@ def maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]
 
 
 def scenario_truth(cfg: ScenarioConfig, data: MonteCarloData) -> ScenarioTruth:
-    """The simulated runs' truth as evaluation takes it."""
-    return ScenarioTruth(
-        times_s=data.times_s,
-        observer_enu_m=data.observer_enu_m,
-        target_enu_m=data.target_enu_m,
-        target_vel_enu_mps=data.target_vel_enu_mps,
-        maneuver_intervals_s=maneuver_intervals_s(cfg),
-    )
+    """The simulated runs' truth as evaluation takes it (the data are one, with the
+    scenario's maneuvers)."""
+    if data.maneuver_intervals_s == maneuver_intervals_s(cfg):
+        return data
+    return dataclasses.replace(data, maneuver_intervals_s=maneuver_intervals_s(cfg))
 
 
 def measurement_covariances(data: MonteCarloData) -> Array:

@@ -6,11 +6,12 @@ so a run's numbers depend only on (seed, i), not on how many runs are made with 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from mavtrack.config import ScenarioConfig
+from mavtrack.evaluation.truth import ScenarioTruth
 
 from .recorded_target import RecordedTarget, load_recorded_target
 from .sensor import SensorNoise, noisy_measurements
@@ -180,27 +181,11 @@ def truth(cfg: ScenarioConfig, rng: np.random.Generator | None = None) -> Truth:
 
 
 @dataclass(frozen=True)
-class MonteCarloData:
-    """Truth and measurements of N runs: arrays stacked on the first axis."""
+class MonteCarloData(ScenarioTruth):
+    """Truth (as evaluation takes it) and measurements of N runs, stacked on the first axis."""
 
-    times_s: Array  # (T,)
-    observer_enu_m: Array  # (N, T, 3)
-    target_enu_m: Array  # (N, T, 3)
-    target_vel_enu_mps: Array  # (N, T, 3)
-    z: Array  # (N, T, 3) [range_m, bearing_rad, elevation_rad]
-    sigmas: Array  # (3,) [range_m, bearing_rad, elevation_rad], 1 sigma
-
-    @property
-    def relative_enu_m(self) -> Array:
-        """(N, T, 3) the target's position relative to the observer: the state's R."""
-        rel: Array = self.target_enu_m - self.observer_enu_m
-        return rel
-
-    @property
-    def state(self) -> Array:
-        """(N, T, 6) the true state ``[v, R]`` (22)."""
-        out: Array = np.concatenate([self.target_vel_enu_mps, self.relative_enu_m], axis=-1)
-        return out
+    z: Array = field(kw_only=True)  # (N, T, 3) [range_m, bearing_rad, elevation_rad]
+    sigmas: Array = field(kw_only=True)  # (3,) [range_m, bearing_rad, elevation_rad], 1 sigma
 
 
 def monte_carlo(cfg: ScenarioConfig, runs: int, seed: int) -> MonteCarloData:
@@ -217,6 +202,7 @@ def monte_carlo(cfg: ScenarioConfig, runs: int, seed: int) -> MonteCarloData:
         observer_enu_m=np.stack([t.observer.position_enu_m for t in truths]),
         target_enu_m=np.stack([t.target.position_enu_m for t in truths]),
         target_vel_enu_mps=np.stack([t.target.velocity_enu_mps for t in truths]),
+        maneuver_intervals_s=maneuver_intervals_s(cfg),
         z=np.stack(zs),
         sigmas=noise.sigmas(),
     )

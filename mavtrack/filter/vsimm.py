@@ -162,7 +162,10 @@ class Vsimm:
         if _none(active):
             straight, s_rep = self.straight.update(prior.straight, measurement)
         pending = prior.pending
-        steps = (*prior.steps, Step(pending.dt_s, pending.displacement_enu_m, measurement))
+        step = Step(pending.dt_s, pending.displacement_enu_m, measurement)
+        if active.ndim:  # a stack: every kept value per run, for a re-run of one of them
+            step = _per_run(step, active.shape)
+        steps = (*prior.steps, step)
         starts = (*prior.starts, (pending.x, pending.p))
         steps, starts = steps[-history:], starts[-history:]
         group, g_rep, sw = prior.group, None, prior.straight_window
@@ -275,6 +278,18 @@ class Vsimm:
         if not active.ndim:
             return group_mu if bool(active) else self._alone
         return _where(active, group_mu, np.broadcast_to(self._alone, group_mu.shape))
+
+
+def _per_run(step: Step, shape: tuple[int, ...]) -> Step:
+    """A step with the displacement, z and R given once for every run spread to each run."""
+    m = step.measurement
+    return Step(
+        step.dt_s,
+        np.broadcast_to(step.displacement_enu_m, (*shape, 3)),
+        Measurement(
+            np.broadcast_to(m.z, (*shape, 3)), np.broadcast_to(m.r, (*shape, 3, 3)), m.model
+        ),
+    )
 
 
 def _majority(count: NDArray[np.int64], mu: Array) -> NDArray[np.int64]:

@@ -303,3 +303,34 @@ def test_vsimm_update_needs_a_prior(stacked: bool) -> None:
     posterior, _ = vsimm.update(vsimm.predict(state, 1.0, np.zeros((*x.shape[:-1], 3))), m)
     with pytest.raises(ValueError, match="predict"):
         vsimm.update(posterior, m)  # a posterior is not a prior either
+
+
+@pytest.mark.parametrize("method", ["paper", "imm", "vsimm"])
+def test_inputs_shared_by_every_run_equal_inputs_given_per_run(method: str) -> None:
+    """A displacement (3,) and an R (3, 3) given once for a stack are every run's: the same
+    estimates as the same values given per run, through a VSIMM switch-on and its re-run."""
+    from mavtrack.filter import range_bearing_elevation
+    from mavtrack.filter.initiation import initiate_runs
+
+    cfg = load_scenario(CONFIG_DIR / "scenario1.toml", ["run.duration_s=340"])
+    d = monte_carlo(cfg, 1, 8)
+    z, obs = np.repeat(d.z, 2, axis=0), np.repeat(d.observer_enu_m, 2, axis=0)
+    r = np.diag(d.sigmas**2)
+    est = cfg.filter.model_copy(update={"method": method}).estimator()
+
+    def final(shared: bool) -> tuple[np.ndarray, int]:
+        def meas(k: int) -> Any:
+            return range_bearing_elevation(z[:, k], r if shared else np.broadcast_to(r, (2, 3, 3)))
+
+        k0, x0, p0 = initiate_runs(d.times_s, [meas(0), meas(1)], obs, est.base)
+        state, switches = est.start(x0, p0), 0
+        for k in range(k0 + 1, z.shape[1]):
+            disp = obs[:, k] - obs[:, k - 1]
+            prior = est.predict(state, 1.0, disp[0] if shared else disp)
+            state, rep = est.update(prior, meas(k))
+            switches += int(rep.structure_changed.sum())
+        return state.x, switches
+
+    shared_x, switches = final(True)
+    np.testing.assert_array_equal(shared_x, final(False)[0])
+    assert (switches > 0) == (method == "vsimm")  # the re-run was exercised
