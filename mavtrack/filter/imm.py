@@ -204,4 +204,3 @@ class Imm:
 
     def mode_probabilities(self, state: ImmState) -> Array:
         return state.mode_probabilities
-
