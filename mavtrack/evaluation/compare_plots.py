@@ -34,7 +34,7 @@ from .plots import TURN_SHADE, new_figure, save_figure, write_figures
 __all__ = ["COMPARISON_FIGURES", "write_comparison_figures", "write_sweep_figure"]
 
 COMPARISON_FIGURES = ("rmse_bound", "consistency", "modes")
-_COLORS = {"paper": "tab:blue", "imm": "tab:orange"}
+_COLORS = {"paper": "tab:blue", "imm": "tab:orange", "vsimm": "tab:green"}
 
 
 def _shade_maneuvers(ax: Any, comp: Comparison, label: bool = True) -> None:
@@ -104,14 +104,19 @@ def _consistency(fig: Any, comp: Comparison) -> None:
     bottom.set_xlabel("time (s)")
 
 
+def _with_modes(comp: Comparison) -> list[tuple[str, Any]]:
+    """The methods whose estimates carry mode probabilities, in the order run."""
+    return [(n, m) for n, m in comp.methods.items() if m.mode_probabilities is not None]
+
+
 def _modes(fig: Any, comp: Comparison) -> None:
-    ax = fig.subplots()
-    _shade_maneuvers(ax, comp)
-    imm = comp.methods.get("imm")
+    methods = _with_modes(comp)
+    axes = np.atleast_1d(fig.subplots(len(methods), 1, sharex=True, squeeze=False)[:, 0])
     t = comp.bound.time_s
-    if imm is not None and imm.mode_probabilities is not None:
-        mu = imm.mode_probabilities
-        for i, name in enumerate(imm.mode_names):
+    for ax, (method, m) in zip(axes, methods, strict=True):
+        _shade_maneuvers(ax, comp, label=ax is axes[0])
+        mu = m.mode_probabilities
+        for i, name in enumerate(m.mode_names):
             ax.plot(t, np.mean(mu[..., i], axis=0), linewidth=1.2, label=f"P({name}), mean")
         turning = np.mean(mu[..., 0] < 0.5, axis=0)
         ax.fill_between(
@@ -124,12 +129,12 @@ def _modes(fig: Any, comp: Comparison) -> None:
             linewidth=0,
             label="share of runs: P(cv) < 0.5",
         )
-    ax.set_ylim(0.0, 1.0)
-    ax.set_ylabel("probability")
-    ax.set_xlabel("time (s)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-    ax.set_title(f"{comp.cfg.name}: IMM mode probabilities over {comp.runs} runs")
+        ax.set_ylim(0.0, 1.0)
+        ax.set_ylabel(f"{method}: probability")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+    axes[0].set_title(f"{comp.cfg.name}: mode probabilities over {comp.runs} runs")
+    axes[-1].set_xlabel("time (s)")
 
 
 _DRAW = {"rmse_bound": _rmse_bound, "consistency": _consistency, "modes": _modes}
@@ -141,7 +146,7 @@ def write_comparison_figures(comp: Comparison, outdir: Path) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     for name in COMPARISON_FIGURES:
-        if name == "modes" and "imm" not in comp.methods:
+        if name == "modes" and not _with_modes(comp):
             continue
         fig = new_figure(figsize=(9.0, 6.0))
         _DRAW[name](fig, comp)
