@@ -108,7 +108,9 @@ class Track:
         return self._state is None or healthy(self._state.x, self._state.p)
 
     def predicted(self, time_s: float, observer_enu_m: Array, status: TrackStatus) -> TrackOutput:
-        """The estimate carried forward to ``time_s`` without a measurement (nothing stored)."""
+        """The estimate carried forward to ``time_s`` without a measurement (nothing stored):
+        the estimator's own prediction, the one its next update would start from (the paper's
+        filter inflates Q while a maneuver is declared, as it would for that update)."""
         if self._state is None:
             raise ValueError("no state to predict from")
         prior = self.estimator.predict(

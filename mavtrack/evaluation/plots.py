@@ -278,7 +278,7 @@ def _maneuver(fig: Any, run: _Run) -> None:
             color="tab:orange",
             alpha=0.35,
             linewidth=0,
-            label="maneuver declared" if n == 0 else None,
+            label="the estimator's maneuver flag" if n == 0 else None,
         )
     top.semilogy(
         t, r.estimates.statistic[i], color="tab:blue", linewidth=1.0, label="window statistic d"

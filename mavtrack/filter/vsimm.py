@@ -14,9 +14,11 @@ Switching on: when the straight model's sliding window of NIS (the paper's test,
 innovations as improbable, summed, as one gated outlier; the paper's 99% fires on about 1% of
 straight-leg steps, and every false switch would hand a converged track to the hedging group),
 the group is started from the estimate the straight model had ``HISTORY_WINDOWS`` windows
-earlier and those steps are filtered again through it, the gate open (the paper's rule: while
-the test fires, large innovations are what is expected). The group starts at its chain's
-stationary probabilities, as the IMM does.
+earlier and those steps are filtered again through it. Each kept step is gated as it was: its
+gate open only if the paper's test had fired before it (the straight model's 99% window, or the
+group's own during the re-run), so an outlier refused then is refused again. The group starts
+at its chain's stationary probabilities, as the IMM does; the kept estimates are revised by the
+re-run, so that a second switch-on starts from the group's.
 
 Switching off: when the straight mode holds most of the group's probability (the IMM's own
 criterion for "no maneuver", P(cv) > 1/2) and its mode-matched NIS passes the same test over
@@ -39,8 +41,9 @@ from typing import Any, NamedTuple, TypeVar, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from . import maneuver
+from . import history, maneuver
 from .estimator import FALSE, TRUE, Report
+from .history import History
 from .imm import Imm, ImmState
 from .imm_params import CV, ImmParams
 from .measurement import Measurement
@@ -57,19 +60,9 @@ from .params import FilterParams
 HISTORY_WINDOWS = 4
 
 
-Starts = tuple[tuple[Array, Array], ...]
-
-
-class Step(NamedTuple):
-    """One filtered step kept for a re-run: its interval, the observer's move, the measurement."""
-
-    dt_s: float
-    displacement_enu_m: Array
-    measurement: Measurement
-
-
 class Pending(NamedTuple):
-    """Set by ``predict``: the step being predicted and the posterior it started from."""
+    """Set by ``predict``: the interval being predicted (summed over chained predictions), the
+    observer's move over it, and the estimate it started from."""
 
     dt_s: float
     displacement_enu_m: Array
@@ -85,9 +78,16 @@ class VsimmState(NamedTuple):
     active: BoolArray  # (...) the group is on
     straight_window: maneuver.Window  # the group's straight-mode NIS, for switching off
     straight_steps: NDArray[np.int64]  # (...) consecutive group steps with P(cv) > 1/2
-    steps: tuple[Step, ...]  # the last ``window`` steps, oldest first
-    starts: Starts  # the estimate (x, P) before each of ``steps``, revised by a re-run
-    pending: Pending | None  # a prior's step (None for a posterior)
+    kept: History  # the last HISTORY_WINDOWS * window steps
+    pending: Pending | None  # a prior's interval (None for a posterior)
+
+
+class _Rerun(NamedTuple):
+    group: ImmState
+    straight_window: maneuver.Window
+    straight_steps: NDArray[np.int64]
+    report: Report
+    estimates: list[tuple[Array, Array]]  # after each re-run step but the last
 
 
 @dataclass(frozen=True)
@@ -121,53 +121,64 @@ class Vsimm:
 
     def start(self, x: Array, p: Array) -> VsimmState:
         shape = x.shape[:-1]
+        window = self.params.base.window
         return VsimmState(
             x,
             p,
             self.straight.start(x, p),
             self.group.start(x, p),
             np.zeros(shape, dtype=bool),
-            maneuver.empty_window(self.params.base.window, shape),
+            maneuver.empty_window(window, shape),
             np.zeros(shape, dtype=np.int64),
-            (),
-            (),
+            history.empty(HISTORY_WINDOWS * window, shape),
             None,
         )
 
     def predict(
         self, state: VsimmState, dt_s: float, observer_displacement_enu_m: Array
     ) -> VsimmState:
+        """The prior of the structure in use; predicting from a prior adds to its interval."""
         disp = np.asarray(observer_displacement_enu_m, dtype=np.float64)
         active = state.active
         straight = (
             self.straight.predict(state.straight, dt_s, disp) if _none(active) else state.straight
         )
         group = self.group.predict(state.group, dt_s, disp) if _any(active) else state.group
+        before = state.pending
+        pending = (
+            Pending(dt_s, disp, state.x, state.p)
+            if before is None
+            else Pending(before.dt_s + dt_s, before.displacement_enu_m + disp, before.x, before.p)
+        )
         return state._replace(
             x=_where(active, group.x, straight.x),
             p=_where(active, group.p, straight.p),
             straight=straight,
             group=group,
-            pending=Pending(dt_s, disp, state.x, state.p),
+            pending=pending,
         )
 
     def update(self, prior: VsimmState, measurement: Measurement) -> tuple[VsimmState, Report]:
-        if prior.pending is None:
+        pending = prior.pending
+        if pending is None:
             raise ValueError("update needs a prior: call predict first")
         window = self.params.base.window
         thresholds = self.params.base.thresholds
         active = prior.active
-        history = HISTORY_WINDOWS * window
+        # the gate this step had (the paper's rule: open once its test has fired)
+        gate_open = _where(active, prior.group.gate_open, prior.straight.maneuver)
+        kept = history.push(
+            prior.kept,
+            pending.x,
+            pending.p,
+            pending.dt_s,
+            pending.displacement_enu_m,
+            measurement,
+            gate_open,
+        )
         straight, s_rep = prior.straight, None
         if _none(active):
             straight, s_rep = self.straight.update(prior.straight, measurement)
-        pending = prior.pending
-        step = Step(pending.dt_s, pending.displacement_enu_m, measurement)
-        if active.ndim:  # a stack: every kept value per run, for a re-run of one of them
-            step = _per_run(step, active.shape)
-        steps = (*prior.steps, step)
-        starts = (*prior.starts, (pending.x, pending.p))
-        steps, starts = steps[-history:], starts[-history:]
         group, g_rep, sw = prior.group, None, prior.straight_window
         majority = prior.straight_steps
         if _any(active):
@@ -184,20 +195,15 @@ class Vsimm:
         # switching on: the straight model's window fails the test at the gate's confidence
         on: BoolArray = FALSE if not np.ndim(active) else np.zeros_like(active)
         if s_rep is not None:
-            on = np.asarray(
-                ~active
-                & (
-                    s_rep.statistic
-                    >= self.switch_on_thresholds[np.maximum(straight.window.filled, 1) - 1]
-                )
-            )
+            c = self.switch_on_thresholds[np.maximum(straight.window.filled, 1) - 1]
+            on = np.asarray(~active & (s_rep.statistic >= c))
 
         report = _pick_report(active, g_rep, s_rep)._replace(
             mode_probabilities=group.mode_probabilities
         )
         if _any(on):
-            group, sw, majority, report, starts = self._switch_on(
-                on, group, sw, majority, report, steps, starts
+            group, sw, majority, report, kept = self._switch_on(
+                on, group, sw, majority, report, kept
             )
         if _any(off):
             reset = self.straight.start(group.x, group.p)
@@ -205,13 +211,12 @@ class Vsimm:
         now_active = np.asarray((active & ~off) | on)
         x = _where(now_active, group.x, straight.x)
         p = _where(now_active, group.p, straight.p)
-        modes = self._modes(now_active, group.mode_probabilities)
         report = report._replace(
             maneuver=_flag(now_active),
-            mode_probabilities=modes,
+            mode_probabilities=self._modes(now_active, group.mode_probabilities),
             structure_changed=_flag(np.asarray(on | off)),
         )
-        state = VsimmState(x, p, straight, group, now_active, sw, majority, steps, starts, None)
+        state = VsimmState(x, p, straight, group, now_active, sw, majority, kept, None)
         return state, report
 
     def _switch_on(
@@ -221,47 +226,44 @@ class Vsimm:
         sw: maneuver.Window,
         majority: NDArray[np.int64],
         report: Report,
-        steps: tuple[Step, ...],
-        starts: tuple[tuple[Array, Array], ...],
-    ) -> tuple[ImmState, maneuver.Window, NDArray[np.int64], Report, Starts]:
-        """The group, started at the oldest step kept and run over every step since, for each
-        run switching on; the kept estimates are the re-run's from then on."""
+        kept: History,
+    ) -> tuple[ImmState, maneuver.Window, NDArray[np.int64], Report, History]:
+        """The group started before the oldest kept step and run over every kept step, for
+        each run switching on; the kept estimates become the re-run's."""
         if not np.ndim(on):
-            return self._rerun(steps, starts)
+            r = self._rerun(*history.steps(kept, None))
+            revised = history.revise(kept, [(None, r.estimates)])
+            return r.group, r.straight_window, r.straight_steps, r.report, revised
         group, sw, report = _copy(group), _copy(sw), _copy(report)
         majority = majority.copy()
-        starts = tuple((x.copy(), p.copy()) for x, p in starts)
+        revisions: list[tuple[int | None, list[tuple[Array, Array]]]] = []
         for i in np.flatnonzero(on).tolist():
-            g_i, sw_i, m_i, rep_i, starts_i = self._rerun(
-                tuple(Step(s.dt_s, s.displacement_enu_m[i], s.measurement.take(i)) for s in steps),
-                tuple((x[i], p[i]) for x, p in starts),
-            )
-            _put(group, i, g_i)
-            _put(sw, i, sw_i)
-            majority[i] = m_i
-            _put(report, i, rep_i)
-            for (x, p), (x_i, p_i) in zip(starts, starts_i, strict=True):
-                x[i], p[i] = x_i, p_i
-        return group, sw, majority, report, starts
+            r = self._rerun(*history.steps(kept, i))
+            _put(group, i, r.group)
+            _put(sw, i, r.straight_window)
+            majority[i] = r.straight_steps
+            _put(report, i, r.report)
+            revisions.append((i, r.estimates))
+        return group, sw, majority, report, history.revise(kept, revisions)
 
-    def _rerun(
-        self, steps: tuple[Step, ...], starts: Starts
-    ) -> tuple[ImmState, maneuver.Window, NDArray[np.int64], Report, Starts]:
+    def _rerun(self, start: tuple[Array, Array], steps: list[history.Kept]) -> _Rerun:
         group = self.group
-        x0, p0 = starts[0]
-        state = group.start(x0, p0, gate_open=True)
+        x0, p0 = start
+        state = group.start(x0, p0)
         sw = maneuver.empty_window(self.params.base.window, x0.shape[:-1])
         majority = np.zeros(x0.shape[:-1], dtype=np.int64)
         report: Report | None = None
-        revised = [starts[0]]
+        estimates = []
         for s in steps:
             prior = group.predict(state, s.dt_s, s.displacement_enu_m)
+            if s.gate_open and not bool(prior.gate_open):
+                prior = prior._replace(gate_open=TRUE)
             state, report, mode_nis = group.update_modes(prior, s.measurement)
             sw = maneuver.push(sw, mode_nis[..., CV])
             majority = _majority(majority, state.mode_probabilities)
-            revised.append((state.x, state.p))
-        assert report is not None  # steps holds at least the step being filtered
-        return state, sw, majority, report, tuple(revised[:-1])
+            estimates.append((state.x, state.p))
+        assert report is not None  # the history holds at least the step being filtered
+        return _Rerun(state, sw, majority, report, estimates[:-1])
 
     def mode_probabilities(self, state: VsimmState) -> Array:
         return self._modes(state.active, state.group.mode_probabilities)
@@ -278,18 +280,6 @@ class Vsimm:
         if not active.ndim:
             return group_mu if bool(active) else self._alone
         return _where(active, group_mu, np.broadcast_to(self._alone, group_mu.shape))
-
-
-def _per_run(step: Step, shape: tuple[int, ...]) -> Step:
-    """A step with the displacement, z and R given once for every run spread to each run."""
-    m = step.measurement
-    return Step(
-        step.dt_s,
-        np.broadcast_to(step.displacement_enu_m, (*shape, 3)),
-        Measurement(
-            np.broadcast_to(m.z, (*shape, 3)), np.broadcast_to(m.r, (*shape, 3, 3)), m.model
-        ),
-    )
 
 
 def _majority(count: NDArray[np.int64], mu: Array) -> NDArray[np.int64]:

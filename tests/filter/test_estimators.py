@@ -225,8 +225,9 @@ def test_vsimm_switches_on_in_the_turn_and_off_after_it() -> None:
 
 
 def test_vsimm_switch_on_reruns_the_imm_over_its_history() -> None:
-    """At switch-on the state is an IMM started, gate open, from the straight model's posterior
-    HISTORY_WINDOWS * window steps earlier and run over those steps again."""
+    """At switch-on the state is an IMM started from the straight model's posterior
+    HISTORY_WINDOWS * window steps earlier and run over those steps again, each gated as it
+    was (open where the straight model's test had fired before it)."""
     cfg = scenario("vsimm", 340.0)
     vsimm = cfg.filter.estimator()
     assert isinstance(vsimm, Vsimm)
@@ -247,11 +248,13 @@ def test_vsimm_switch_on_reruns_the_imm_over_its_history() -> None:
         np.testing.assert_array_equal(start.x, ref[k_on - history].x)
         np.testing.assert_array_equal(start.straight.x, start.x)
         # the re-run by hand
-        state = imm.start(start.x, start.p, gate_open=True)
+        state = imm.start(start.x, start.p)
         cv_window = empty_window(cfg.filter.window)
         rep = None
         for k in range(k_on - history + 1, k_on + 1):
             prior = imm.predict(state, float(data.t[k] - data.t[k - 1]), data.disp(i, k))
+            if bool(states[k - 1].straight.maneuver):  # the straight model's gate was open
+                prior = prior._replace(gate_open=np.array(True))
             state, rep, mode_nis = imm.update_modes(prior, data.m(i, k))
             cv_window = push(cv_window, mode_nis[CV])
         assert rep is not None
@@ -270,7 +273,7 @@ def test_vsimm_switch_on_reruns_the_imm_over_its_history() -> None:
         assert bool(rep_on.structure_changed)
         # the history matters: a group started one window back is elsewhere
         late = states[k_on - cfg.filter.window]
-        short = imm.start(late.x, late.p, gate_open=True)
+        short = imm.start(late.x, late.p)
         for k in range(k_on - cfg.filter.window + 1, k_on + 1):
             short, _ = imm.update(
                 imm.predict(short, float(data.t[k] - data.t[k - 1]), data.disp(i, k)),
@@ -334,3 +337,31 @@ def test_inputs_shared_by_every_run_equal_inputs_given_per_run(method: str) -> N
     shared_x, switches = final(True)
     np.testing.assert_array_equal(shared_x, final(False)[0])
     assert (switches > 0) == (method == "vsimm")  # the re-run was exercised
+
+
+@pytest.mark.parametrize("method", ["paper", "imm", "vsimm"])
+def test_a_coast_is_the_estimators_own_prediction_and_changes_nothing(method: str) -> None:
+    """Track.predicted (a COASTING report) is ``predict`` of the estimator from the posterior:
+    for the paper's filter with a maneuver declared it has the fudge factor's Q (as the next
+    update would; before the estimator interface a coast used the nominal Q), and the track
+    itself is left as it was."""
+    from mavtrack.track_status import TrackStatus
+    from mavtrack.tracker import Track
+
+    cfg = scenario(method, 340.0)
+    est = cfg.filter.estimator()
+    data = Data(cfg, runs=1, seed=8)
+    track = Track(est)
+    obs = data.d.observer_enu_m[0]
+    for k in range(312):  # into the turn: a maneuver declared
+        track.process(float(data.t[k]), data.m(0, k), obs[k])
+    before = track.state
+    coast = track.predicted(float(data.t[311]) + 3.0, obs[311], TrackStatus.COASTING)
+    prior = est.predict(before, 3.0, np.zeros(3))
+    np.testing.assert_array_equal(coast.x, prior.x)
+    np.testing.assert_array_equal(coast.p, prior.p)
+    assert track.state is before and coast.status is TrackStatus.COASTING
+    if method == "paper":
+        assert bool(before.maneuver)
+        nominal = PaperFilter(cfg.filter.params()).without_fudge().predict(before, 3.0, np.zeros(3))
+        assert np.trace(coast.p[:3, :3]) > np.trace(nominal.p[:3, :3])
