@@ -12,7 +12,7 @@ the caller changes later reaches the history.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -94,7 +94,20 @@ def push(
 ) -> History:
     """The history with one more step, the oldest dropped once ``size`` are kept."""
     shape = h.rows.shape[:-2]
-
+    if not shape:  # one track: no runs to spread to (broadcast_to costs more than the copy)
+        m = measurement
+        one: list[Any] = [
+            x,
+            p.reshape(-1),
+            (dt_s,),
+            displacement_enu_m,
+            m.z,
+            m.r.reshape(-1),
+            (gate_open,),
+        ]
+        row1 = np.concatenate(one).astype(np.float64, copy=False)
+        rows1 = np.concatenate([h.rows[1:], row1[None]])
+        return History(rows1, (*h.models, m.model)[-h.size :], min(h.filled + 1, h.size))
     row = np.concatenate(
         [
             np.broadcast_to(x, (*shape, STATE_DIM)),
