@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mavtrack.config import ScenarioConfig
+from mavtrack.evaluation.phases import merged
 from mavtrack.evaluation.truth import ScenarioTruth
 
 from .recorded_target import RecordedTarget, load_recorded_target
@@ -143,17 +144,8 @@ def maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]
 def merge_intervals(
     intervals: tuple[tuple[float, float], ...], end_s: float
 ) -> tuple[tuple[float, float], ...]:
-    """Sorted, overlapping or touching ones merged, zero-length ones and those starting at or
-    after ``end_s`` dropped, starts clipped at 0; an end past ``end_s`` is kept."""
-    merged: list[tuple[float, float]] = []
-    for start, end in sorted((max(a, 0.0), b) for a, b in intervals):
-        if end <= start or start >= end_s:
-            continue
-        if merged and start <= merged[-1][1]:
-            merged[-1] = (merged[-1][0], max(merged[-1][1], end))
-        else:
-            merged.append((start, end))
-    return tuple(merged)
+    """:func:`mavtrack.evaluation.phases.merged`: the one rule for maneuver intervals."""
+    return merged(intervals, end_s)
 
 
 def sensor_noise(cfg: ScenarioConfig) -> SensorNoise:

@@ -57,11 +57,20 @@ def elevation_deg(rel_enu_m: Array) -> Array:
 
 
 def errors(
-    est_vel_enu_mps: Array, est_rel_enu_m: Array, true_vel_enu_mps: Array, true_rel_enu_m: Array
+    est_vel_enu_mps: Array,
+    est_rel_enu_m: Array,
+    true_vel_enu_mps: Array,
+    true_rel_enu_m: Array,
+    min_course_speed_mps: float = 0.0,
 ) -> Errors:
+    """Absolute errors; the course's NaN (not scored, as a step without an estimate) where the
+    true horizontal speed is below ``min_course_speed_mps`` or zero: no course to miss."""
     d_course = (
         np.mod(course_deg(est_vel_enu_mps) - course_deg(true_vel_enu_mps) + 180.0, 360.0) - 180.0
     )
+    true_horizontal = np.hypot(true_vel_enu_mps[..., 0], true_vel_enu_mps[..., 1])
+    no_course = (true_horizontal < min_course_speed_mps) | (true_horizontal == 0.0)
+    d_course = np.where(no_course, np.nan, d_course)
     d_speed = np.linalg.norm(est_vel_enu_mps, axis=-1) - np.linalg.norm(true_vel_enu_mps, axis=-1)
     d_elev = elevation_deg(est_rel_enu_m) - elevation_deg(true_rel_enu_m)
     d_up = est_vel_enu_mps[..., 2] - true_vel_enu_mps[..., 2]
@@ -104,8 +113,16 @@ def segment_convergence(
         for q, e in err.by_quantity().items()
         if q in tolerances
     }
-    # from the latest of the three on, all three hold to the end
-    out["total"] = np.maximum.reduce([out[q] for q in TABLE2_QUANTITIES])
+    # from the latest of the three on, all three hold to the end; a quantity with nothing to
+    # score in the segment (the course of a target at rest throughout) does not hold it back
+    idx = np.flatnonzero(segment)
+    by_q = err.by_quantity()
+    scored = [np.isfinite(by_q[q][:, idx]).any(axis=1) for q in TABLE2_QUANTITIES]
+    times = [
+        np.where(has, out[q], -np.inf) for q, has in zip(TABLE2_QUANTITIES, scored, strict=True)
+    ]
+    total = np.maximum.reduce(times)
+    out["total"] = np.where(np.logical_or.reduce(scored), total, np.inf)
     return out
 
 

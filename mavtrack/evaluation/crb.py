@@ -69,6 +69,15 @@ def true_transition(v_from: Array, v_to: Array, dt_s: float) -> Array:
     if theta < 1e-12:
         f[POS, VEL] = dt_s * np.eye(3)
         return f
+    scale = float(np.linalg.norm(v_from) * np.linalg.norm(v_to))
+    if sin_t <= 1e-12 * scale:
+        # reversed within the step (a hover's quantized velocity): the plane of the turn is
+        # not in the two velocities; take a level turn (about the vertical), or for a vertical
+        # velocity one about east
+        axis = np.cross(v_from, [0.0, 0.0, 1.0])
+        if float(np.linalg.norm(axis)) <= 1e-12 * float(np.linalg.norm(v_from)):
+            axis = np.array([1.0, 0.0, 0.0])
+        sin_t = float(np.linalg.norm(axis))
     k = _skew(axis / sin_t)
     f[VEL, VEL] = np.eye(3) + np.sin(theta) * k + (1.0 - np.cos(theta)) * k @ k
     f[POS, VEL] = dt_s * (

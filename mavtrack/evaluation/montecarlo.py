@@ -7,6 +7,7 @@ composition root's business (``mavtrack.scenario_runs``, the guidance station's 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +50,14 @@ def tolerances(ev: EvaluationConfig) -> dict[str, float]:
     }
 
 
+def min_course_speed_mps(tol: dict[str, float]) -> float:
+    """The true horizontal speed below which the course is not scored (a hover, a climb
+    straight up, a target come to rest): where a velocity error of the speed tolerance alone
+    could turn the course by its tolerance, ``speed_tol / sin(course_tol)`` (19.1 m/s for the
+    paper's 1 m/s and 3 deg). At zero speed there is no course at all."""
+    return tol["speed"] / math.sin(math.radians(tol["course"]))
+
+
 def evaluate(
     cfg: ScenarioConfig, seed: int, truth: ScenarioTruth, estimates: Estimates
 ) -> ScenarioResult:
@@ -58,13 +67,14 @@ def evaluate(
             f"estimates of {estimates.x.shape[:2]} (runs, steps) against a truth of "
             f"{truth.target_vel_enu_mps.shape[:2]}"
         )
+    tol = tolerances(cfg.evaluation)
     err = errors(
         estimates.x[..., :3],
         estimates.x[..., 3:],
         truth.target_vel_enu_mps,
         truth.relative_enu_m,
+        min_course_speed_mps(tol),
     )
-    tol = tolerances(cfg.evaluation)
     segments, phases = masks(truth.maneuver_intervals_s, truth.times_s)
     per_maneuver = maneuver_phases(truth.maneuver_intervals_s, truth.times_s)
     conv = {name: segment_convergence(err, tol, truth.times_s, m) for name, m in segments.items()}

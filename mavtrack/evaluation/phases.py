@@ -37,11 +37,17 @@ def masks(
     return segments, phases
 
 
-def merged(maneuver_intervals_s: Intervals) -> Intervals:
-    """The intervals in time order, overlapping ones joined."""
+def merged(maneuver_intervals_s: Intervals, end_s: float = np.inf) -> Intervals:
+    """The intervals in time order: overlapping or touching ones joined (no straight flight
+    between them), zero-length ones (a change to the value held) and those starting at or
+    after ``end_s`` (the run's end) dropped, starts clipped at 0; an end past ``end_s`` is
+    kept, so that no step counts as after a maneuver still under way. The one rule for
+    simulated and recorded maneuvers alike (``sim.scenario`` calls it)."""
     out: list[tuple[float, float]] = []
-    for a, b in sorted(maneuver_intervals_s):
-        if out and a < out[-1][1]:
+    for a, b in sorted((max(a, 0.0), b) for a, b in maneuver_intervals_s):
+        if b <= a or a >= end_s:
+            continue
+        if out and a <= out[-1][1]:
             out[-1] = (out[-1][0], max(out[-1][1], b))
         else:
             out.append((a, b))

@@ -122,15 +122,17 @@ def write_figures(result: ScenarioResult, outdir: Path, run_index: int = 0) -> l
 
 
 def _mark_turn(ax: Any, run: _Run, label: bool = True) -> None:
-    """Shade the true turn and draw its start and end."""
-    if run.turn_s is None:
-        return
-    start_s, end_s = run.turn_s
-    end_s = min(end_s, float(run.times_s[-1]))
-    ax.axvspan(start_s, end_s, **TURN_SHADE, label="true turn" if label else None)
-    ax.axvline(start_s, **_TURN_LINE, label="turn starts" if label else None)
-    if end_s > start_s:
-        ax.axvline(end_s, **_TURN_LINE | {"linestyle": ":"}, label="turn ends" if label else None)
+    """Shade each true maneuver and draw its start and end (the straight legs between them
+    are left clear)."""
+    last_s = float(run.times_s[-1])
+    for n, (start_s, end_s) in enumerate(run.result.truth.maneuver_intervals_s):
+        first = label and n == 0
+        end_s = min(end_s, last_s)
+        ax.axvspan(start_s, end_s, **TURN_SHADE, label="true maneuver" if first else None)
+        ax.axvline(start_s, **_TURN_LINE, label="maneuver starts" if first else None)
+        if end_s > start_s:
+            style = _TURN_LINE | {"linestyle": ":"}
+            ax.axvline(end_s, **style, label="maneuver ends" if first else None)
 
 
 def _spread(ax: Any, run: _Run, t: Array, values: Array, what: str) -> None:
@@ -224,7 +226,7 @@ def _paths(fig: Any, run: _Run) -> None:
     if run.turn_s is not None:
         k = int(np.searchsorted(run.times_s, run.turn_s[0]))
         if k < run.times_s.size:
-            ax.plot(*target_km[k, :2], "v", color="tab:red", markersize=8, label="turn starts")
+            ax.plot(*target_km[k, :2], "v", color="tab:red", markersize=8, label="maneuver starts")
             ax.plot(*observer_km[k, :2], "v", color="tab:red", markersize=8)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east (km)")

@@ -133,7 +133,7 @@ def format_table(report: dict[str, Any]) -> str:
     delay = report["maneuver_flags"]["detection_delay_s"]
     if delay["converged_fraction"] > 0:
         lines.append(
-            f"turn detected after {fmt_s(delay['median_s'])} s (median; "
+            f"maneuver detected after {fmt_s(delay['median_s'])} s (median; "
             f"p10 {fmt_s(delay['p10_s'])}, p90 {fmt_s(delay['p90_s'])}) "
             f"in {delay['converged_fraction']:.0%} of runs"
         )

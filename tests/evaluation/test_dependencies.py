@@ -15,7 +15,10 @@ from pathlib import Path
 from tests.conftest import ROOT
 
 MAVTRACK = ROOT / "mavtrack"
-COMPOSITION_ROOTS = ("cli.py", "demo.py", "scenario_runs.py", "bench/")
+COMPOSITION_ROOTS = ("__main__.py", "cli.py", "demo.py", "scenario_runs.py", "bench/")
+
+
+IMPORT_CALLS = ("__import__", "import_module")
 
 
 def module_name(path: Path) -> str:
@@ -28,6 +31,21 @@ def imported_modules(source: str, module: str, is_package: bool = False) -> set[
     package = module if is_package else module.rpartition(".")[0]
     out: set[str] = set()
     for node in ast.walk(ast.parse(source)):
+        # importlib.import_module("sim.x") and __import__("sim.x") import too
+        if (
+            isinstance(node, ast.Call)
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+            and (
+                (
+                    isinstance(node.func, ast.Name)
+                    and node.func.id in ("__import__", "import_module")
+                )
+                or (isinstance(node.func, ast.Attribute) and node.func.attr == "import_module")
+            )
+        ):
+            out.add(node.args[0].value)
         if isinstance(node, ast.Import):
             out.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -69,6 +87,8 @@ def test_the_checker_sees_every_form_of_import() -> None:
         "from sim.scenario import truth",
         "from sim import scenario",
         "def f():\n    from sim.station import score\n",
+        "import importlib\nimportlib.import_module('sim.scenario')",
+        "__import__('sim.truth')",
     ):
         assert imports_sim(imported_modules(source, "mavtrack.evaluation.x")), source
     assert not imports_sim(imported_modules("from .simulation import x", "mavtrack.evaluation.x"))
@@ -91,10 +111,16 @@ def test_mavtrack_imports_sim_only_in_composition_roots() -> None:
     assert offenders == {}, "mavtrack must not import sim outside cli, demo, bench, scenario_runs"
 
 
-def test_evaluation_reaches_no_sim_module_and_sim_reaches_evaluation() -> None:
-    """No import cycle: sim imports evaluation, and nothing evaluation imports (transitively,
-    through any mavtrack module) is sim."""
+def test_no_module_but_a_root_reaches_sim_and_sim_reaches_evaluation() -> None:
+    """No import cycle and no way round the rule: nothing a module outside the composition
+    roots imports (transitively, through any mavtrack module) is sim or a composition root;
+    sim imports evaluation."""
     graph = _graph()
+    roots = {
+        m for m in graph
+        if m.startswith("mavtrack.bench")
+        or (m.removeprefix("mavtrack.") + ".py").startswith(COMPOSITION_ROOTS)
+    }  # fmt: skip
 
     def reachable(start: str) -> set[str]:
         seen, todo = set(), [start]
@@ -104,18 +130,27 @@ def test_evaluation_reaches_no_sim_module_and_sim_reaches_evaluation() -> None:
                 todo.append(d)
         return seen
 
-    evaluation = [m for m in graph if m.startswith("mavtrack.evaluation")]
-    assert len(evaluation) > 5
-    for m in evaluation:
-        assert not imports_sim(reachable(m)), m
+    inner = [m for m in graph if m.startswith("mavtrack") and m not in roots and m != "mavtrack"]
+    assert len(inner) > 40 and "mavtrack.scenario_runs" in roots and "mavtrack.cli" in roots
+    for m in inner:
+        reached = reachable(m)
+        assert not imports_sim(reached), m
+        assert not reached & roots, f"{m} reaches the composition root(s) {reached & roots}"
     assert "mavtrack.evaluation.montecarlo" in reachable("sim.station.scoring")
 
 
-def test_importing_evaluation_loads_no_sim_module() -> None:
-    """The same at run time, in a fresh interpreter."""
+def test_importing_any_module_but_a_root_loads_no_sim_module() -> None:
+    """The same at run time, in a fresh interpreter: every mavtrack module outside the
+    composition roots imported, and no sim module loaded."""
+    modules = sorted(
+        module_name(p)
+        for p in MAVTRACK.rglob("*.py")
+        if "generated" not in p.parts
+        and not p.relative_to(MAVTRACK).as_posix().startswith(COMPOSITION_ROOTS)
+        and p.name != "__main__.py"
+    )
     code = (
-        "import sys, mavtrack.evaluation, mavtrack.evaluation.compare, "
-        "mavtrack.evaluation.compare_plots, mavtrack.evaluation.sweep; "
+        f"import importlib, sys\nfor m in {modules!r}: importlib.import_module(m)\n"
         "print(sorted(m for m in sys.modules if m == 'sim' or m.startswith('sim.')))"
     )
     out = subprocess.run(
