@@ -55,9 +55,12 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _scenario_files(files: list[Path], overrides: list[str]) -> list[Path]:
     """The scenarios among ``files``, each checked before any run starts (a bad one stops the
-    command at once, not after the others have run); the tracker's own configuration, which a
-    glob like ``config/*.toml`` takes in, is skipped with a note."""
+    command at once, not after the others have run), a recorded target's recording too; the
+    tracker's own configuration, which a glob like ``config/*.toml`` takes in, is skipped with
+    a note."""
     import tomllib
+
+    from sim.scenario import recorded_target  # the CLI is a composition root: it may import sim
 
     tracker_tables = set(TrackerConfig.model_fields)
     scenarios: list[Path] = []
@@ -69,7 +72,7 @@ def _scenario_files(files: list[Path], overrides: list[str]) -> list[Path]:
         if tables and tables <= tracker_tables:
             print(f"skipping {file}: a tracker configuration, not a scenario", file=sys.stderr)
             continue
-        load_scenario(file, overrides)
+        recorded_target(load_scenario(file, overrides))  # a ConfigError naming the file's key
         scenarios.append(file)
     if not scenarios:
         raise ConfigError("no scenario among the files given")
@@ -99,9 +102,17 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_json(path: Path, data: object) -> None:
+def _write_json(path: Path, data: object, *, allow_nan: bool = False) -> None:
+    """``data`` as JSON at ``path``. Strict JSON by default: the reports (scenario, compare,
+    sweep) give a non-finite value as null, so a NaN or an infinity here is a bug, refused
+    before anything is written. ``allow_nan`` for what holds them as data: a replay's estimates
+    (the wire's NaN is its "unknown") and the bench's (no latency measured)."""
+    try:
+        text = json.dumps(data, indent=1, allow_nan=allow_nan)
+    except ValueError as exc:
+        raise ValueError(f"{path}: not written: {exc} (a NaN or an infinity in it)") from exc
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    path.write_text(text + "\n", encoding="utf-8")
     print(f"wrote {path}")
 
 
@@ -188,7 +199,7 @@ def _replay(args: argparse.Namespace) -> int:
     if result.measurements == 0:
         print(f"{args.file}: no target measurements in this recording", file=sys.stderr)
     if args.json is not None:
-        _write_json(args.json, {**summary, "estimates": result.estimates})
+        _write_json(args.json, {**summary, "estimates": result.estimates}, allow_nan=True)
     return 0 if result.matches_recording is not False else 1
 
 
@@ -217,7 +228,7 @@ def _bench(args: argparse.Namespace) -> int:
     report["command"] = "mavtrack bench" + (" --quick" if args.quick else "")
     print(format_table(report))
     if args.json is not None:
-        _write_json(args.json, report)
+        _write_json(args.json, report, allow_nan=True)
     return 0
 
 

@@ -102,6 +102,15 @@ class ObserverConfig(_Model):
 DEFAULT_RECORDING_TURN_RATE_DPS: Final = 1.0
 DEFAULT_RECORDING_ACCELERATION_MPS2: Final = 1.0
 DEFAULT_RECORDING_WINDOW_S: Final = 3.0
+# The shortest window: 0.5 s, two fix intervals of ArduPilot's usual 4-5 Hz GLOBAL_POSITION_INT.
+# A window within one interval sees the rounding of single fixes (1e-7 deg, 1 cm/s) as the
+# velocity turning: at 0.1 s a 4 Hz recording of a straight flight shows a false maneuver every
+# few seconds, at 0.25 s none (tests/sim/test_recorded_target.py); twice that for a margin.
+MIN_RECORDING_WINDOW_S: Final = 0.5
+# The most window centres (run.duration_s / (W/10)) a recorded target's maneuvers are looked for
+# at: with the shortest window a run of 50,000 s (13.9 h), with the default 3 s of 300,000 s
+# (83 h), longer than a UAV's recorded flight; each centre costs a few hundred bytes of work.
+MAX_RECORDING_WINDOW_CENTRES: Final = 1_000_000
 
 
 # The keys that give a synthetic target's motion, and those that only a recorded one takes.
@@ -191,10 +200,13 @@ class TargetConfig(_Model):
     )
     recording_maneuver_window_s: float = Field(
         default=DEFAULT_RECORDING_WINDOW_S,
-        gt=0,
+        ge=MIN_RECORDING_WINDOW_S,
         le=3600,
         description="the window the rates are averaged over; 3 s, more than ten fixes at "
-        "ArduPilot's 4-5 Hz, far shorter than the shipped scenarios' shortest maneuver (20 s)",
+        "ArduPilot's 4-5 Hz, far shorter than the shipped scenarios' shortest maneuver (20 s); "
+        "at least 0.5 s, two fix intervals at 4-5 Hz (a shorter window takes the rounding of "
+        "single fixes for maneuvers), and long enough that the run has at most 1,000,000 "
+        "window centres (run.duration_s x 10 / W)",
     )
 
     @field_validator("recording")
@@ -381,13 +393,25 @@ class ScenarioConfig(_Model):
             )
         t, o = self.target, self.observer
         if t.course_deg is not None:  # else a recording: no synthetic maneuvers
-            _check_in_order("target turns", t.course_deg, t.turns())
+            turn_keys = ["target.maneuver"] if t.maneuver is not None else []
+            turn_keys += [f"target.maneuvers.{i}" for i in range(len(t.maneuvers))]
+            _check_in_order("target turns", t.course_deg, t.turns(), turn_keys)
         _check_in_order("observer.maneuvers", o.course_deg, o.maneuvers)
         _check_in_order("target.pitch_changes", t.pitch_deg, t.pitch_changes)
         _check_in_order("observer.pitch_changes", o.pitch_deg, o.pitch_changes)
         if t.speed_mps is not None:
             _check_in_order("target.speed_changes", t.speed_mps, t.speed_changes)
         _check_in_order("observer.speed_changes", o.speed_mps, o.speed_changes)
+        if t.recording is not None:
+            window = min(t.recording_maneuver_window_s, self.run.duration_s)
+            if self.run.duration_s * 10.0 / window > MAX_RECORDING_WINDOW_CENTRES:
+                raise ValueError(
+                    f"target.recording_maneuver_window_s ({t.recording_maneuver_window_s:g} s) "
+                    f"over run.duration_s ({self.run.duration_s:g} s): more than "
+                    f"{MAX_RECORDING_WINDOW_CENTRES:,} window centres (one every W/10 s); "
+                    f"take a window of at least "
+                    f"{self.run.duration_s * 10.0 / MAX_RECORDING_WINDOW_CENTRES:g} s"
+                )
         changes: dict[str, Sequence[ManeuverConfig | PitchChangeConfig | SpeedChangeConfig]] = {
             "target turns": t.turns(),
             "target.pitch_changes": t.pitch_changes,
@@ -411,23 +435,35 @@ def _check_in_order(
     what: str,
     initial: float,
     changes: Sequence[ManeuverConfig | PitchChangeConfig | SpeedChangeConfig],
+    keys: Sequence[str] | None = None,
 ) -> None:
-    """Each change must begin after the previous one has ended (turns the shorter way)."""
+    """Each change must begin after the previous one has ended (turns the shorter way), and
+    end within :data:`MAX_DURATION_S` of its start (a slower ramp, 1e-310 deg/s say, would end
+    at infinity: no maneuver of any run). ``keys``: each change's key (default ``what.i``)."""
     value, end_s = initial, -math.inf
-    for c in changes:
+    for i, c in enumerate(changes):
         if c.start_s < end_s:
             raise ValueError(
                 f"{what}: the one at {c.start_s} s begins before the last ends ({end_s:g} s)"
             )
         if isinstance(c, ManeuverConfig):
             delta = 180.0 - (180.0 - (c.course_deg - value)) % 360.0
-            value, end_s = c.course_deg, c.start_s + abs(delta) / c.turn_rate_dps
+            value, rate, rate_key, unit = c.course_deg, c.turn_rate_dps, "turn_rate_dps", "deg"
         elif isinstance(c, PitchChangeConfig):
             delta = c.pitch_deg - value
-            value, end_s = c.pitch_deg, c.start_s + abs(delta) / c.pitch_rate_dps
+            value, rate, rate_key, unit = c.pitch_deg, c.pitch_rate_dps, "pitch_rate_dps", "deg"
         else:
             delta = c.speed_mps - value
-            value, end_s = c.speed_mps, c.start_s + abs(delta) / c.acceleration_mps2
+            value, rate, unit = c.speed_mps, c.acceleration_mps2, "m/s"
+            rate_key = "acceleration_mps2"
+        length_s = abs(delta) / rate
+        if not length_s <= MAX_DURATION_S:  # also inf: 180 / 1e-310 overflows
+            key = keys[i] if keys is not None else f"{what}.{i}"
+            raise ValueError(
+                f"{key}.{rate_key} ({rate:g}): the change of {abs(delta):g} {unit} would take "
+                f"{length_s:g} s, longer than {MAX_DURATION_S:g} s (a year)"
+            )
+        end_s = c.start_s + length_s
 
 
 M = TypeVar("M", bound=BaseModel)

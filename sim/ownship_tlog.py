@@ -36,6 +36,7 @@ import math
 import os
 from collections import Counter
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Final
 
 import numpy as np
@@ -167,7 +168,13 @@ class OwnshipRecording:
 def read_ownship_tlog(
     path: str | os.PathLike[str], system_id: int | None = None
 ) -> OwnshipRecording:
-    """The vehicle's GLOBAL_POSITION_INT fixes from the tlog at ``path`` (see the module doc)."""
+    """The vehicle's GLOBAL_POSITION_INT fixes from the tlog at ``path`` (see the module doc).
+
+    Anything but a regular file is refused before it is opened (a device such as /dev/zero
+    would be read for ever)."""
+    if not Path(path).is_file():
+        what = "no such file" if not Path(path).exists() else "not a regular file (a tlog is one)"
+        raise ValueError(f"{path}: {what}")
     reader = TlogReader(path)
     rows: dict[tuple[int, int], list[tuple[int, int, int, int, int, int, int]]] = {}
     records = 0

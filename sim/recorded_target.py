@@ -38,24 +38,34 @@ are taken from the noise-free truth. A centre is maneuvering where the mean acce
 least ``recording_maneuver_acceleration_mps2`` (speed changes, and any change of a fast target)
 or the direction's rate at least ``recording_maneuver_turn_rate_dps`` with the speed at both ends
 of the window at least :data:`MIN_TURN_SPEED_MPS` (a slow target's turn). A run of maneuvering
-centres is one maneuver, from its first centre to its last (one at the run's first or last
-centre reaches the run's start or end). Half a window is the shortest of either: a straight leg
+centres is one maneuver, from its first centre to its last (one at the run's first centre
+starts at the run's start; one at its last is still under way when the run ends, and ends half
+a window past it, so that no step of the run counts as after it, as with a synthetic target's
+maneuver that outlasts the run). Half a window is the shortest of either: a straight leg
 of W/2 or less between two maneuvers joins them, then a maneuver shorter than W/2 is dropped.
 For one bad fix reaches only the windows with an end on it, runs as long as the fixes' spacing,
 while any change whose window mean passes a threshold makes a run about a window long. A window
 centred on a maneuver twice the threshold finds it exactly; a harder one is found up to W/2
-early and ends up to W/2 late, a gentler one is found late and ends early.
+early and ends up to W/2 late, a gentler one is found late and ends early. A run has at most
+:data:`mavtrack.config.MAX_RECORDING_WINDOW_CENTRES` centres (the configuration refuses a
+shorter window for its duration).
+
+Errors. Whatever makes a recording unusable (not a regular file, unreadable, no
+GLOBAL_POSITION_INT, none from ``recording_system_id``, fewer than 2 fixes, too short, a gap in
+the run) is a :class:`mavtrack.config.ConfigError` that begins ``target.recording PATH:``.
 """
 
 from __future__ import annotations
 
 import functools
 import os
+import stat
 from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
 
+from mavtrack.config import MAX_RECORDING_WINDOW_CENTRES, ConfigError
 from mavtrack.geodesy import enu_rotation, enu_to_geodetic
 
 from .ownship_tlog import DEFAULT_MAX_GAP_S, OwnshipRecording, read_ownship_tlog
@@ -70,6 +80,11 @@ __all__ = ["MIN_TURN_SPEED_MPS", "RecordedTarget", "hermite_path", "load_recorde
 # drift (a VTOL hovering, a multirotor holding position) than by the flight. Any real change of
 # a slow target is an acceleration, which the other criterion sees.
 MIN_TURN_SPEED_MPS: Final = 5.0
+# Times asked of a recorded target may pass the run's end by this much of it: the last
+# measurement time k dt rounds past duration_s (55 s at 1.1 s: 55.00000000000001).
+_END_TOLERANCE: Final = 1e-9
+# Window centres evaluated at once: bounds the memory of a long run's search (a few MB).
+_CHUNK: Final = 65_536
 
 
 def hermite_path(
@@ -112,7 +127,8 @@ class RecordedTarget:
         """The target at ``times_s`` (s from t = 0, within the run), its recorded position at
         t = 0 placed at ``start_enu_m``."""
         t = np.asarray(times_s, dtype=np.float64)
-        if t.size and (t.min() < 0.0 or t.max() > self.duration_s):
+        end = self.duration_s * (1.0 + _END_TOLERANCE)
+        if t.size and (t.min() < 0.0 or t.max() > end):
             raise ValueError(
                 f"{self.recording.path}: asked for {t.min():g} to {t.max():g} s of a recorded "
                 f"target checked for 0 to {self.duration_s:g} s"
@@ -125,23 +141,29 @@ class RecordedTarget:
     def maneuver_intervals_s(
         self, turn_rate_dps: float, acceleration_mps2: float, window_s: float
     ) -> tuple[tuple[float, float], ...]:
-        """(start, end) of each maneuver in the run, in time order, disjoint (module doc)."""
+        """(start, end) of each maneuver in the run, in time order, disjoint (module doc).
+
+        One still under way at the run's last window centre ends half a window past the run's
+        end (it has no end within the run: no step of the run is after it, as a synthetic
+        target's maneuver keeps its true end). ValueError for more than
+        :data:`mavtrack.config.MAX_RECORDING_WINDOW_CENTRES` window centres (a window far too
+        short for the run), before any is computed."""
         duration = self.duration_s
         w = min(window_s, duration)
         step = w / 10.0
         n = int(np.floor((duration - w) / step + 1e-9)) + 1
+        if not (w > 0 and n <= MAX_RECORDING_WINDOW_CENTRES):
+            raise ValueError(
+                f"target.recording_maneuver_window_s ({window_s:g} s) over the run's "
+                f"{duration:g} s: {n:,} window centres, more than {MAX_RECORDING_WINDOW_CENTRES:,}"
+            )
         centres = 0.5 * w + np.arange(n, dtype=np.float64) * step
-        _, v0 = hermite_path(
-            self.fix_times_s, self.displacement_m, self.velocity_mps, centres - w / 2
+        flagged = np.concatenate(
+            [
+                self._maneuvering(centres[k : k + _CHUNK], w, turn_rate_dps, acceleration_mps2)
+                for k in range(0, n, _CHUNK)
+            ]
         )
-        _, v1 = hermite_path(
-            self.fix_times_s, self.displacement_m, self.velocity_mps, centres + w / 2
-        )
-        acceleration = np.linalg.norm(v1 - v0, axis=1) / w
-        turned = np.arctan2(np.linalg.norm(np.cross(v0, v1), axis=1), np.sum(v0 * v1, axis=1))
-        speed = np.minimum(np.linalg.norm(v0, axis=1), np.linalg.norm(v1, axis=1))
-        turning = (speed >= MIN_TURN_SPEED_MPS) & (np.degrees(turned) / w >= turn_rate_dps)
-        flagged = (acceleration >= acceleration_mps2) | turning
         padded = np.concatenate([[False], flagged, [False]]).astype(np.int8)
         edges = np.flatnonzero(np.diff(padded))
         runs: list[tuple[int, int]] = []  # (first, last) maneuvering centre of each run
@@ -155,9 +177,26 @@ class RecordedTarget:
             if centres[last] - centres[first] < 0.5 * w:
                 continue  # shorter than half a window: a bad fix, not a maneuver
             start = 0.0 if first == 0 else float(centres[first])
-            end = duration if last == n - 1 else float(centres[last])
+            end = duration + 0.5 * w if last == n - 1 else float(centres[last])
             intervals.append((start, end))
         return tuple(intervals)
+
+    def _maneuvering(
+        self, centres: Array, w: float, turn_rate_dps: float, acceleration_mps2: float
+    ) -> Array:
+        """Whether the window of width ``w`` about each of ``centres`` is maneuvering."""
+        _, v0 = hermite_path(
+            self.fix_times_s, self.displacement_m, self.velocity_mps, centres - w / 2
+        )
+        _, v1 = hermite_path(
+            self.fix_times_s, self.displacement_m, self.velocity_mps, centres + w / 2
+        )
+        acceleration = np.linalg.norm(v1 - v0, axis=1) / w
+        turned = np.arctan2(np.linalg.norm(np.cross(v0, v1), axis=1), np.sum(v0 * v1, axis=1))
+        speed = np.minimum(np.linalg.norm(v0, axis=1), np.linalg.norm(v1, axis=1))
+        turning = (speed >= MIN_TURN_SPEED_MPS) & (np.degrees(turned) / w >= turn_rate_dps)
+        flagged: Array = (acceleration >= acceleration_mps2) | turning
+        return flagged
 
 
 @functools.lru_cache(maxsize=8)
@@ -174,24 +213,35 @@ def load_recorded_target(
     duration_s: float,
     max_gap_s: float = DEFAULT_MAX_GAP_S,
 ) -> RecordedTarget:
-    """The recorded flight of ``path`` from ``start_s`` for ``duration_s``; ValueError naming the
-    file if it cannot be read, does not cover the run, or has a gap over ``max_gap_s`` in it."""
+    """The recorded flight of ``path`` from ``start_s`` for ``duration_s``; ConfigError (a
+    ValueError) beginning ``target.recording PATH:`` if it is not a regular file, cannot be read,
+    holds no usable flight (of ``system_id``), does not cover the run, or has a gap over
+    ``max_gap_s`` in it."""
     path = os.fspath(path)
+    where = f"target.recording {path}"
     try:
         st = os.stat(path)
     except OSError as exc:
-        raise ValueError(f"target.recording {path}: cannot read: {exc.strerror or exc}") from exc
-    rec = _read(path, system_id, (st.st_mtime_ns, st.st_size))
+        raise ConfigError(f"{where}: cannot read: {exc.strerror or exc}") from exc
+    if not stat.S_ISREG(st.st_mode):  # a directory, a device (/dev/zero never ends), a FIFO
+        kind = "a directory" if stat.S_ISDIR(st.st_mode) else "a device, a pipe or a socket"
+        raise ConfigError(f"{where}: {kind}, not a regular file (a tlog is one)")
+    try:
+        rec = _read(path, system_id, (st.st_mtime_ns, st.st_size))
+    except OSError as exc:
+        raise ConfigError(f"{where}: cannot read: {exc.strerror or exc}") from exc
+    except ValueError as exc:  # the reader's, which names the file: said as this key's
+        raise ConfigError(f"{where}: {_reason(path, system_id, exc)}") from exc
     end_s = start_s + duration_s
     if end_s > rec.span_s:
-        raise ValueError(
+        raise ConfigError(
             f"target.recording {path}: the recorded flight covers 0 to {rec.span_s:.1f} s of "
             f"GLOBAL_POSITION_INT; the scenario needs target.recording_start_s + "
             f"run.duration_s = {end_s:g} s (shorten the run or start the recording earlier)"
         )
     for gap_start, length in rec.gaps(max_gap_s):
         if gap_start < end_s and gap_start + length > start_s:
-            raise ValueError(
+            raise ConfigError(
                 f"target.recording {path}: no GLOBAL_POSITION_INT for {length:.1f} s from "
                 f"{gap_start:.1f} s after the first fix (longer than {max_gap_s} s), within the "
                 "run: the flight across it would be invented"
@@ -208,3 +258,13 @@ def load_recorded_target(
     displacement = (pos0 - at_start) @ turn.T
     velocity = vel0 @ turn.T
     return RecordedTarget(rec, start_s, duration_s, times, displacement, velocity)
+
+
+def _reason(path: str, system_id: int | None, exc: ValueError) -> str:
+    """:func:`sim.ownship_tlog.read_ownship_tlog`'s error without its file's name (the caller
+    names the key and the file), said of a target: the system is ``recording_system_id``'s."""
+    reason = str(exc).removeprefix(f"{path}: ")
+    if system_id is not None:
+        system = f"from system {system_id}"
+        reason = reason.replace(system, f"{system} (target.recording_system_id)")
+    return reason.replace("an observer path needs", "a target path needs")

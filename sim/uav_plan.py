@@ -71,7 +71,14 @@ from mavtrack.mavlink import (
 )
 
 from .ownship_tlog import DEFAULT_MAX_GAP_S, OwnshipRecording
-from .scenario import measurement_times_s, observer_mover, run_rngs, sensor_noise, truth
+from .scenario import (
+    maneuver_intervals_s,
+    measurement_times_s,
+    observer_mover,
+    run_rngs,
+    sensor_noise,
+    truth,
+)
 from .sensor import noisy_measurements
 from .truth import Array, Trajectory, fly
 from .truth_csv import TruthRecord
@@ -172,6 +179,7 @@ def plan(
         observer.position_enu_m,
         tr.target.position_enu_m,
         tr.target.velocity_enu_mps,
+        maneuver_intervals_s(cfg),  # carried in the truth file: scored without the tlog
     )
     fix_times = _ownship_times_s(cfg.run.duration_s, ownship_rate_hz, meas_times)
     if ownship is not None:

@@ -5,7 +5,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mavtrack.cli import main
+import pytest
+
+from mavtrack.cli import _write_json, main
 from tests.conftest import CONFIG_DIR, ROOT
 
 
@@ -100,3 +102,75 @@ def test_compare_checks_every_file_before_running_any(tmp_path: Path, capsys) ->
     assert "bad.toml" in captured.err and "summary" not in captured.out  # nothing ran
     assert main(["compare", str(CONFIG_DIR / "tracker.toml")]) == 2
     assert "no scenario" in capsys.readouterr().err
+
+
+# --- a recorded target's recording is checked before anything runs ---------------------------
+
+RECORDED = """\
+name = "recorded"
+[run]
+duration_s = 60.0
+measurement_interval_s = 1.0
+[observer]
+speed_mps = 20.0
+course_deg = 90.0
+[target]
+initial_range_m = 8000.0
+initial_bearing_deg = 30.0
+initial_elevation_deg = 2.0
+recording = "junk.tlog"
+[sensor]
+range_sigma_m = 10.0
+bearing_sigma_deg = 0.33
+elevation_sigma_deg = 0.33
+"""
+
+
+def bad_recording(tmp_path: Path) -> Path:
+    """A recorded scenario that validates, whose recording (beside it) holds no flight."""
+    (tmp_path / "junk.tlog").write_bytes(b"this is not a tlog at all\n" * 100)
+    path = tmp_path / "recorded.toml"
+    path.write_text(RECORDED)
+    return path
+
+
+def test_compare_checks_a_recording_before_running_any(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = bad_recording(tmp_path)
+    argv = ["compare", str(CONFIG_DIR / "scenario1.toml"), str(bad), "--runs", "1"]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert "scenario1" not in captured.out  # nothing ran
+    junk = tmp_path / "junk.tlog"
+    assert captured.err == (
+        f"mavtrack: configuration error: target.recording {junk}: "
+        "no GLOBAL_POSITION_INT in this recording\n"
+    )
+
+
+def test_demo_checks_the_recording_before_starting_a_process(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    outdir = tmp_path / "demo"
+    argv = ["demo", "--scenario", str(bad_recording(tmp_path)), "--outdir", str(outdir)]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert "station on udp port" not in captured.out and not outdir.exists()  # none started
+    assert captured.err.startswith("mavtrack: configuration error: target.recording ")
+    assert "junk.tlog: no GLOBAL_POSITION_INT in this recording" in captured.err
+
+
+def test_json_reports_are_strict_json(tmp_path: Path) -> None:
+    """The reports give a non-finite value as null: a NaN or an infinity is refused, nothing
+    written; a replay's estimates keep the wire's NaN (its "unknown")."""
+    out = tmp_path / "r.json"
+    with pytest.raises(ValueError, match=r"r\.json: not written: Out of range float values"):
+        _write_json(out, {"maneuver_intervals_s": [[10.0, float("inf")]]})
+    assert not out.exists()
+    _write_json(out, {"nis": float("nan")}, allow_nan=True)
+    assert out.read_text() == '{\n "nis": NaN\n}\n'
+    replayed = tmp_path / "replay.json"
+    log = ROOT / "tests" / "data" / "replay_regression.tlog"
+    assert main(["replay", str(log), "--json", str(replayed)]) == 0
+    assert "NaN" in replayed.read_text()

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -271,6 +272,60 @@ def test_speed_and_pitch_changes_are_validated(override: str, message: str) -> N
     assert str(SCENARIO7) in str(info.value)
 
 
+TINY = "1e-310"  # 90 deg / 1e-310 deg/s overflows: the ramp would end at infinity
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        (
+            f"target.maneuver={{start_s=10.0, course_deg=300.0, turn_rate_dps={TINY}}}",
+            "target.maneuver.turn_rate_dps",
+        ),
+        (
+            "target.maneuvers=[{start_s=10.0, course_deg=240.0, turn_rate_dps=1.0}, "
+            f"{{start_s=400.0, course_deg=200.0, turn_rate_dps={TINY}}}]",
+            "target.maneuvers.1.turn_rate_dps",
+        ),
+        (
+            f"target.pitch_changes=[{{start_s=10.0, pitch_deg=80.0, pitch_rate_dps={TINY}}}]",
+            "target.pitch_changes.0.pitch_rate_dps",
+        ),
+        (
+            f"target.speed_changes=[{{start_s=10.0, speed_mps=200.0, acceleration_mps2={TINY}}}]",
+            "target.speed_changes.0.acceleration_mps2",
+        ),
+        (
+            f"observer.maneuvers=[{{start_s=10.0, course_deg=0.0, turn_rate_dps={TINY}}}]",
+            "observer.maneuvers.0.turn_rate_dps",
+        ),
+        (
+            f"observer.pitch_changes=[{{start_s=10.0, pitch_deg=80.0, pitch_rate_dps={TINY}}}]",
+            "observer.pitch_changes.0.pitch_rate_dps",
+        ),
+        (
+            # not infinite, but 10 m/s at 1e-6 m/s^2 takes 1e7 s ... and 1e-7, 1e8 s: > a year
+            "observer.speed_changes=[{start_s=10.0, speed_mps=40.0, acceleration_mps2=1e-7}]",
+            "observer.speed_changes.0.acceleration_mps2",
+        ),
+    ],
+)
+def test_a_ramp_must_end_within_a_year_of_its_start(override: str, key: str) -> None:
+    """A slower ramp would end at infinity (or past any run): its maneuver interval would be
+    [start, inf], written as Infinity in the JSON; refused naming the key."""
+    with pytest.raises(ConfigError, match=re.escape(key) + r" \(1e-[0-9]+\): the change of .* "
+                       r"would take .* s, longer than 3\.1536e\+07 s \(a year\)"):  # fmt: skip
+        load_scenario(SCENARIO7, [override])
+
+
+def test_the_slowest_ramp_within_a_year_is_taken() -> None:
+    cfg = load_scenario(
+        SCENARIO7,
+        ["observer.speed_changes=[{start_s=10.0, speed_mps=40.0, acceleration_mps2=1e-6}]"],
+    )
+    assert cfg.observer.speed_changes[0].acceleration_mps2 == 1e-6  # 1e7 s: within a year
+
+
 _PLACEMENT_KEYS = {
     "initial_range_m",
     "initial_bearing_deg",
@@ -358,6 +413,10 @@ REC = 'recording = "f.tlog"\n'
             r"target\.recording_maneuver_window_s: Input should be less than or equal to 3600",
         ),
         (REC + "recording_id = 1", r"target\.recording_id: unknown key"),
+        (
+            REC + "recording_maneuver_window_s = 1e-9",  # 1.8e11 window centres: a MemoryError
+            r"target\.recording_maneuver_window_s: Input should be greater than or equal to 0\.5",
+        ),
     ],
 )
 def test_recorded_target_keys_are_validated(
@@ -367,3 +426,15 @@ def test_recorded_target_keys_are_validated(
     with pytest.raises(ConfigError, match=message) as info:
         load_scenario(path)
     assert str(path) in str(info.value)
+
+
+def test_a_recorded_target_s_window_centres_are_capped(tmp_path: Path) -> None:
+    """Its maneuvers are looked for every W/10 s: at most 1,000,000 centres (a memory bound)."""
+    path = recorded(tmp_path, REC + "recording_maneuver_window_s = 0.5")
+    assert load_scenario(path, ["run.duration_s=50000.0"]).run.duration_s == 50000.0
+    with pytest.raises(ConfigError, match=(
+        r"target\.recording_maneuver_window_s \(0\.5 s\) over run\.duration_s \(60000 s\): "
+        r"more than 1,000,000 window centres \(one every W/10 s\); take a window of at least "
+        r"0\.6 s"
+    )):  # fmt: skip
+        load_scenario(path, ["run.duration_s=60000.0"])

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mavtrack.config import ScenarioConfig
 from mavtrack.evaluation import Estimates, ScenarioResult, ScenarioTruth, evaluate
 from mavtrack.geodesy import enu_rotation, geodetic_to_enu
 
@@ -198,11 +197,15 @@ def _evaluate(
         observer_enu_m=truth.observer_enu_m[np.newaxis],
         target_enu_m=truth.target_enu_m[np.newaxis],
         target_vel_enu_mps=truth.target_vel_enu_mps[np.newaxis],
-        maneuver_intervals_s=_maneuver_intervals_s(truth.scenario),
+        maneuver_intervals_s=_maneuver_intervals_s(truth),
     )
     return evaluate(truth.scenario, truth.seed, scenario_truth, estimates)
 
 
-def _maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]:
-    """(start_s, end_s) of the scenario's true target maneuvers, in time order."""
-    return maneuver_intervals_s(cfg)
+def _maneuver_intervals_s(truth: TruthRecord) -> tuple[tuple[float, float], ...]:
+    """(start_s, end_s) of the target's true maneuvers, in time order: those the sim used, as
+    the truth file carries them (a recorded target's were found from a tlog the station need
+    not have); for a file without them, found from its scenario as the sim finds them."""
+    if truth.maneuver_intervals_s is not None:
+        return truth.maneuver_intervals_s
+    return maneuver_intervals_s(truth.scenario)

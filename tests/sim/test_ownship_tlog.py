@@ -301,3 +301,16 @@ def test_sim_command_flies_the_recording(capsys) -> None:
     assert "observer path:" in captured.err and "807 GLOBAL_POSITION_INT fixes" in captured.err
     assert main([*args[:-4]]) == 2  # 600 s: does not fit in 208 s
     assert "covers 0 to 208.4 s" in capsys.readouterr().err
+
+
+def test_a_device_or_a_directory_is_refused_before_it_is_read(tmp_path) -> None:
+    """`mavtrack sim --ownship-tlog /dev/zero` read for ever; a directory raised IsADirectory."""
+    import pytest
+
+    from sim.ownship_tlog import read_ownship_tlog
+
+    for path in ("/dev/zero", str(tmp_path)):
+        with pytest.raises(ValueError, match="not a regular file"):
+            read_ownship_tlog(path)
+    with pytest.raises(ValueError, match="no such file"):
+        read_ownship_tlog(tmp_path / "absent.tlog")

@@ -6,13 +6,17 @@ recordings; one test flies the shared ArduPlane SITL log, where it is present.
 
 from __future__ import annotations
 
+import json
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as apm
 
-from mavtrack.config import ScenarioConfig, load_scenario
+from mavtrack.config import ConfigError, ScenarioConfig, load_scenario
 from mavtrack.geodesy import enu_rotation, enu_to_geodetic, geodetic_to_enu
 from mavtrack.mavlink import TlogWriter
 from sim.ownship_tlog import read_ownship_tlog
@@ -25,8 +29,9 @@ from sim.scenario import (
     target_start_enu_m,
     truth,
 )
+from sim.station import StationEstimate, score_targets
 from sim.truth import Mover, PitchChange, SpeedChange, Turn, fly
-from sim.truth_csv import read_truth_csv, write_truth_csv
+from sim.truth_csv import TruthRecord, read_truth_csv, write_truth_csv
 from sim.uav_plan import plan
 from tests.test_foreign_tlog import SHARED_TLOG, T0_USEC, needs_shared_tlog
 
@@ -341,3 +346,176 @@ def test_the_shared_arduplane_flight_as_a_target(tmp_path: Path) -> None:
     assert got[0][0] > 20.0 and got[-1][1] < 171.0
     flying = sum(max(0.0, min(b, 125.0) - max(a, 40.0)) for a, b in got)
     assert flying > 0.8 * 85.0
+
+
+# --- the review's findings: scoring without the tlog, window bounds, the run's end, errors ------
+
+
+def station_estimates(record: TruthRecord) -> list[StationEstimate]:
+    """The truth as the station would receive it from a tracker (from the second step on):
+    the target's positions on the wire (degE7), its velocities taken as local ENU."""
+    o = record.scenario.origin
+    geo = enu_to_geodetic(record.target_enu_m, o.latitude_deg, o.longitude_deg, o.altitude_m)
+    out = []
+    for k in range(1, record.times_s.shape[0]):
+        ve, vn, vu = (float(v) for v in record.target_vel_enu_mps[k])
+        wire = (round(float(geo.lat_deg[k]) * 1e7), round(float(geo.lon_deg[k]) * 1e7))
+        out.append(
+            StationEstimate(
+                wall_time_usec=0,
+                system_id=1,
+                component_id=191,
+                time_usec=round(float(record.times_s[k]) * 1e6),
+                target_id=1,
+                lat_deg_e7=wire[0],
+                lon_deg_e7=wire[1],
+                alt_m=float(geo.alt_m[k]),
+                vel_east_mps=ve,
+                vel_north_mps=vn,
+                vel_up_mps=vu,
+                speed_mps=float(np.hypot(ve, vn)),
+                course_rad=float(np.arctan2(ve, vn)),
+                covariance=(0.0,) * 21,
+                maneuver=False,
+                nis=3.0,
+                window_statistic=15.0,
+                status=2,
+                update_count=k + 1,
+                mode_probability=(0.0,) * 4,
+            )
+        )
+    return out
+
+
+def test_the_station_scores_a_recorded_target_without_its_tlog(
+    tmp_path: Path, flight: Path
+) -> None:
+    """The truth file carries the maneuvers the sim found: scored with the tlog moved away, or
+    rewritten with another flight, it keeps them; an older file without them recomputes."""
+    cfg = scenario(tmp_path, duration=120.0)
+    used = maneuver_intervals_s(cfg)
+    assert len(used) == 2, used  # the turn (20-65 s) and the speed change (100-110 s)
+    record = plan(cfg, seed=1).truth
+    assert record.maneuver_intervals_s == used
+    path = tmp_path / "truth.csv"
+    write_truth_csv(path, record)
+    header = [ln for ln in path.read_text().splitlines() if ln.startswith("# maneuver")]
+    assert header == [f"# maneuver_intervals_s={json.dumps([list(i) for i in used])}"]
+    estimates = station_estimates(record)
+    flight.rename(tmp_path / "elsewhere.tlog")  # the station's machine has no tlog
+    back = read_truth_csv(path)
+    assert back.maneuver_intervals_s == used
+    result = score_targets(estimates, back)[0].result
+    assert result is not None and result.truth.maneuver_intervals_s == used
+    # the tlog at the path is now another flight (no maneuvers): the run's own are scored
+    straight = Mover((0.0, 0.0, 0.0), 20.0, 0.0)
+    write_flight(flight, straight)
+    assert maneuver_intervals_s(cfg) == ()
+    result = score_targets(estimates, read_truth_csv(path))[0].result
+    assert result is not None and result.truth.maneuver_intervals_s == used
+    # a file written before the intervals were carried: found from the scenario, as before
+    old = tmp_path / "old.csv"
+    old.write_text(
+        "".join(
+            ln + "\n"
+            for ln in path.read_text().splitlines()
+            if not ln.startswith("# maneuver_intervals_s=")
+        )
+    )
+    assert read_truth_csv(old).maneuver_intervals_s is None
+    result = score_targets(estimates, read_truth_csv(old))[0].result
+    assert result is not None and result.truth.maneuver_intervals_s == ()
+
+
+def test_a_window_far_too_short_is_refused_not_allocated(tmp_path: Path, flight: Path) -> None:
+    # the configuration: at least 0.5 s (it was > 0: 1e-9 s asked for 1.8e11 window centres)
+    with pytest.raises(ConfigError, match=r"recording_maneuver_window_s: Input should be greater "
+                       r"than or equal to 0\.5 \(got 1e-09\)"):  # fmt: skip
+        scenario(tmp_path, overrides=("target.recording_maneuver_window_s=1e-9",))
+    # the shortest window finds the flight's maneuvers and nothing else
+    cfg = scenario(tmp_path, overrides=("target.recording_maneuver_window_s=0.5",))
+    expected = np.array([(20.0, 65.0), (100.0, 110.0), (140.0, 145.0), (170.0, 175.0)])
+    np.testing.assert_allclose(np.asarray(maneuver_intervals_s(cfg)), expected, atol=0.06)
+    # why not shorter: within one fix interval (0.25 s) the fixes' rounding makes maneuvers
+    rt = recorded_target(cfg)
+    assert rt is not None
+    false = [(a, b) for a, b in rt.maneuver_intervals_s(1.0, 1.0, 0.1) if 70.0 < a < 95.0]
+    assert false, "a 0.1 s window no longer sees the rounding: the floor may come down"
+    quarter = np.asarray(rt.maneuver_intervals_s(1.0, 1.0, 0.25))
+    np.testing.assert_allclose(quarter, expected, atol=0.06)
+    # and the search itself caps its centres before allocating any
+    with pytest.raises(ValueError, match=r"1e-09 s\) over the run's 180 s: 1,799,999,999,991 "
+                       r"window centres, more than 1,000,000"):  # fmt: skip
+        rt.maneuver_intervals_s(1.0, 1.0, 1e-9)
+
+
+def test_the_last_measurement_may_round_past_the_run_s_end(tmp_path: Path, flight: Path) -> None:
+    """55 s at 1.1 s: the last measurement time is 50 x 1.1 = 55.00000000000001 s."""
+    cfg = scenario(tmp_path, duration=55.0, overrides=("run.measurement_interval_s=1.1",))
+    times = truth(cfg).target.times_s
+    assert times.size == 51 and times[-1] > 55.0
+    data = monte_carlo(cfg, runs=1, seed=1)
+    assert np.all(np.isfinite(data.target_enu_m))
+    rt = recorded_target(cfg)
+    assert rt is not None
+    with pytest.raises(ValueError, match=r"asked for 0 to 55\.1 s"):  # beyond rounding: refused
+        rt.trajectory(np.array([0.0, 55.1]))
+
+
+def test_a_maneuver_under_way_at_the_end_outlasts_the_run(tmp_path: Path, flight: Path) -> None:
+    """The turn (20-65 s of the run) is still under way when a 50 s run ends: like a
+    synthetic target's, its end is past the run's (no step of the run is after it)."""
+    cfg = scenario(tmp_path, duration=50.0)
+    ((start, end),) = maneuver_intervals_s(cfg)
+    assert start == pytest.approx(20.0, abs=0.31)
+    w = cfg.target.recording_maneuver_window_s
+    assert end == 50.0 + w / 2
+    times = truth(cfg).target.times_s
+    assert not np.any(times >= end)  # no step after it
+    # one that ends within the run keeps its own end
+    ((_, own_end),) = maneuver_intervals_s(scenario(tmp_path, duration=80.0))
+    assert own_end == pytest.approx(65.0, abs=0.31)
+
+
+def test_an_unusable_recording_is_a_configuration_error_naming_the_key(
+    tmp_path: Path, flight: Path
+) -> None:
+    (tmp_path / "empty.tlog").write_bytes(b"")
+    (tmp_path / "junk.tlog").write_bytes(b"this is not a tlog at all\n" * 100)
+    (tmp_path / "dir.tlog").mkdir()
+    with TlogWriter(tmp_path / "nogpi.tlog") as log:
+        hb = apm.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3)
+        for k in range(10):
+            log.write(T0_USEC + k * 100_000, bytes(hb.pack(apm.MAVLink(None, 1, 1))))
+    with TlogWriter(tmp_path / "onefix.tlog") as log:
+        log.write(T0_USEC, gpi(1, 1000, *HOME, np.zeros(3)))
+    cases = {
+        "empty.tlog": "no GLOBAL_POSITION_INT in this recording",
+        "junk.tlog": "no GLOBAL_POSITION_INT in this recording",
+        "nogpi.tlog": "no GLOBAL_POSITION_INT in this recording",
+        "dir.tlog": "a directory, not a regular file",
+        "onefix.tlog": r"1 usable GLOBAL_POSITION_INT fixes \(a target path needs at least 2\)",
+        "/dev/zero": "a device, a pipe or a socket, not a regular file",  # never read: no hang
+        "missing.tlog": "cannot read: No such file or directory",
+    }
+    for name, reason in cases.items():
+        cfg = scenario(tmp_path, recording=name)
+        where = re.escape(f"target.recording {cfg.target.recording}: ")
+        with pytest.raises(ConfigError, match=where + reason):
+            recorded_target(cfg)
+    cfg = scenario(tmp_path, extra="recording_system_id = 3")
+    with pytest.raises(ConfigError, match=re.escape(
+        f"target.recording {flight.resolve()}: no GLOBAL_POSITION_INT from system 3 "
+        "(target.recording_system_id) in this recording"
+    )):  # fmt: skip
+        recorded_target(cfg)
+    # exit 2 from `mavtrack scenario`, a configuration error, no traceback
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SCENARIO.format(duration=180.0, noise=0.0, recording="junk.tlog", extra=""))
+    proc = subprocess.run(
+        [sys.executable, "-m", "mavtrack", "scenario", str(bad), "--runs", "1"],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("mavtrack: configuration error: target.recording ")
+    assert "junk.tlog: no GLOBAL_POSITION_INT" in proc.stderr and "Traceback" not in proc.stderr
