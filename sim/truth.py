@@ -157,30 +157,25 @@ def _course_ramps(mover: Mover) -> tuple[_Ramp, ...]:
     return _ramps([t.start_s for t in turns], deltas, [t.rate_dps for t in turns], "a turn")
 
 
+def _steps(initial: float, targets: list[float]) -> list[float]:
+    """Each change's step from the value the one before it left."""
+    held = [initial, *targets][:-1]  # the value before each change
+    return [b - a for a, b in zip(held, targets, strict=True)]
+
+
 def _pitch_ramps(mover: Mover) -> tuple[_Ramp, ...]:
-    deltas, pitch = [], mover.pitch_deg
-    for change in mover.pitch_changes:
-        deltas.append(change.pitch_deg - pitch)
-        pitch = change.pitch_deg
     changes = mover.pitch_changes
+    deltas = _steps(mover.pitch_deg, [c.pitch_deg for c in changes])
     return _ramps(
         [c.start_s for c in changes], deltas, [c.rate_dps for c in changes], "a pitch change"
     )
 
 
 def _speed_ramps(mover: Mover) -> tuple[_Ramp, ...]:
-    deltas, speed = [], mover.speed_mps
-    for change in mover.speed_changes:
-        deltas.append(change.speed_mps - speed)
-        speed = change.speed_mps
     changes = mover.speed_changes
-    return _ramps(
-        [c.start_s for c in changes],
-        deltas,
-        [c.acceleration_mps2 for c in changes],
-        "a speed change",
-        angle=False,
-    )
+    deltas = _steps(mover.speed_mps, [c.speed_mps for c in changes])
+    rates = [c.acceleration_mps2 for c in changes]
+    return _ramps([c.start_s for c in changes], deltas, rates, "a speed change", angle=False)
 
 
 def _angle(initial_rad: float, ramps: tuple[_Ramp, ...], times_s: Array) -> Array:

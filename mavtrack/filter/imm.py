@@ -26,7 +26,7 @@ One track loops over the modes with the one-track EKF update (numpy's per-call o
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -34,7 +34,7 @@ import numpy as np
 from . import maneuver
 from .ekf import update
 from .estimator import FALSE, TRUE, Report
-from .imm_params import CV, ImmParams
+from .imm_params import CV, OverModes
 from .linalg import (
     det_symmetric_3x3_one,
     inverse_symmetric_3x3_one,
@@ -46,7 +46,6 @@ from .linalg import (
 )
 from .measurement import Measurement
 from .models import Array, BoolArray, observer_control
-from .params import FilterParams
 
 
 class ImmState(NamedTuple):
@@ -60,19 +59,10 @@ class ImmState(NamedTuple):
 
 
 @dataclass(frozen=True)
-class Imm:
+class Imm(OverModes):
     """The IMM over ``params.modes``."""
 
-    params: ImmParams = field(default_factory=ImmParams)
     name: str = "imm"
-
-    @property
-    def base(self) -> FilterParams:
-        return self.params.base
-
-    @property
-    def mode_names(self) -> tuple[str, ...]:
-        return self.params.modes
 
     def start(self, x: Array, p: Array, gate_open: bool = False) -> ImmState:
         """Every mode at the initial estimate, mu at the chain's stationary probabilities;

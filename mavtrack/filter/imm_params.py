@@ -172,3 +172,18 @@ def _expm(a: Array) -> Array:
         result = result @ result
     out: Array = np.asarray(result, dtype=np.float64)
     return out
+
+
+@dataclass(frozen=True)
+class OverModes:
+    """What an estimator over the IMM's modes shows of them (the IMM and the VSIMM)."""
+
+    params: ImmParams = field(default_factory=ImmParams)
+
+    @property
+    def base(self) -> FilterParams:
+        return self.params.base
+
+    @property
+    def mode_names(self) -> tuple[str, ...]:
+        return self.params.modes

@@ -35,7 +35,7 @@ structures run on every run whenever any run needs them, and each run takes its 
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, NamedTuple, TypeVar, cast
 
 import numpy as np
@@ -45,11 +45,10 @@ from . import history, maneuver
 from .estimator import FALSE, TRUE, Report
 from .history import History
 from .imm import Imm, ImmState
-from .imm_params import CV, ImmParams
+from .imm_params import CV, OverModes
 from .measurement import Measurement
 from .models import Array, BoolArray
 from .paper import FilterState, PaperFilter
-from .params import FilterParams
 
 # The group re-runs the last HISTORY_WINDOWS windows of steps (20 at the paper's window of 5).
 # A turn seen from far off fails the test only several windows after it began (at 120 km the
@@ -91,19 +90,10 @@ class _Rerun(NamedTuple):
 
 
 @dataclass(frozen=True)
-class Vsimm:
+class Vsimm(OverModes):
     """The straight model alone, or the IMM's model group, switched by the paper's test."""
 
-    params: ImmParams = field(default_factory=ImmParams)
     name: str = "vsimm"
-
-    @property
-    def base(self) -> FilterParams:
-        return self.params.base
-
-    @property
-    def mode_names(self) -> tuple[str, ...]:
-        return self.params.modes
 
     @functools.cached_property
     def straight(self) -> PaperFilter:
