@@ -157,6 +157,7 @@ def _sim(args: argparse.Namespace) -> int:
         args.truth,
         signing_key=key,
         ownship_tlog=args.ownship_tlog,
+        sensor_messages=args.sensor_messages,
     )
 
 
@@ -316,6 +317,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--ownship-tlog",
         type=Path,
         help="fly the observer along this recording's GLOBAL_POSITION_INT track (any tlog)",
+    )
+    si.add_argument(
+        "--sensor-messages",
+        choices=("mavtrack", "camera_tracking_geo"),
+        default="mavtrack",
+        help="send the target readings as MAVTRACK_TARGET_MEASUREMENT (default) or as a "
+        "geolocating camera's CAMERA_TRACKING_GEO_STATUS",
     )
     _add_signing(si)
     _add_set(si)

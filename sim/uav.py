@@ -181,6 +181,7 @@ def main(
     truth_path: str | Path | None = None,
     signing_key: SigningKey | None = None,
     ownship_tlog: str | Path | None = None,
+    sensor_messages: str = "mavtrack",
 ) -> int:
     """``mavtrack sim``: plan, fly until the end or SIGINT/SIGTERM, print one JSON line; 0.
 
@@ -190,7 +191,7 @@ def main(
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be a finite number > 0, got {speed}")
     recording = read_ownship_tlog(ownship_tlog) if ownship_tlog is not None else None
-    flight = plan(cfg, seed, ownship=recording)
+    flight = plan(cfg, seed, ownship=recording, sensor_messages=sensor_messages)
     if recording is not None:
         print(f"observer path: {_describe_recording(recording)}", file=sys.stderr, flush=True)
 

@@ -80,6 +80,7 @@ from .scenario import (
     truth,
 )
 from .sensor import noisy_measurements
+from .sensor_messages import SENSOR_MESSAGES, camera_tracking_geo_events
 from .truth import Array, Trajectory, fly
 from .truth_csv import TruthRecord
 
@@ -91,7 +92,12 @@ HEARTBEAT: Final = "HEARTBEAT"
 
 # Order of messages that share one sim time: the ownship fix is known before the measurement
 # taken at its instant, so a receiver never has to extrapolate to it.
-_ORDER: Final = {GLOBAL_POSITION_INT: 0, GPS_RAW_INT: 1, TARGET_MEASUREMENT: 2}
+_ORDER: Final = {
+    GLOBAL_POSITION_INT: 0,
+    GPS_RAW_INT: 1,
+    TARGET_MEASUREMENT: 2,
+    "CAMERA_TRACKING_GEO_STATUS": 2,  # a reading as a standard message (sim.sensor_messages)
+}
 
 _UNKNOWN_UINT16: Final = 65535  # MAVLink's "unknown" for hdg, cog and vel
 _INT16_MAX: Final = 32767  # vx, vy, vz are int16 cm/s
@@ -138,6 +144,7 @@ def plan(
     target_id: int = 1,
     ownship: OwnshipRecording | None = None,
     max_ownship_gap_s: float = DEFAULT_MAX_GAP_S,
+    sensor_messages: str = "mavtrack",
 ) -> UavPlan:
     """The messages of one simulated flight of ``cfg`` with noise from ``seed``; no I/O.
 
@@ -147,7 +154,13 @@ def plan(
     scenario puts it relative to the observer at t = 0, and the fixes sent are the recording
     interpolated to the ownship rate. The scenario must fit in the recording, and no gap in it
     longer than ``max_ownship_gap_s`` may fall within the scenario's duration.
+    ``sensor_messages`` is how the readings are sent (:mod:`sim.sensor_messages`): the
+    project's MAVTRACK_TARGET_MEASUREMENT, or ``camera_tracking_geo``.
     """
+    if sensor_messages not in SENSOR_MESSAGES:
+        raise ValueError(
+            f"sensor_messages must be one of {list(SENSOR_MESSAGES)}, got {sensor_messages!r}"
+        )
     if not (math.isfinite(ownship_rate_hz) and ownship_rate_hz > 0):
         raise ValueError(f"ownship_rate_hz must be a finite number > 0, got {ownship_rate_hz}")
     if not 0 <= target_id <= 2**32 - 1:
@@ -185,10 +198,14 @@ def plan(
     if ownship is not None:
         # the grid's last time may pass the recording's end; the fix before covers the end
         fix_times = fix_times[fix_times <= ownship.span_s]
-    events = [
-        *_ownship_events(cfg, observer_path(fix_times)),
-        *_measurement_events(cfg, meas_times, z, target_id),
-    ]
+    readings = (
+        _measurement_events(cfg, meas_times, z, target_id)
+        if sensor_messages == "mavtrack"
+        else camera_tracking_geo_events(
+            cfg, meas_times, observer.position_enu_m, z, sensor_noise(cfg).sigmas()
+        )
+    )
+    events = [*_ownship_events(cfg, observer_path(fix_times)), *readings]
     events.sort(key=lambda e: (e[0], _ORDER[str(e[1].get_type())]))  # stable
     return UavPlan(record, events)
 
