@@ -600,6 +600,67 @@ class ValidationConfig(_Model):
     min_angle_sigma_rad: float = Field(default=1e-6, gt=0)
 
 
+# Where a geolocated fix can be: below the Dead Sea's shore (-430 m) with a margin, up to the
+# Karman line. Beyond either it is a unit error or a "no data" value, not a target.
+MIN_TARGET_ALTITUDE_M: Final = -1000.0
+MAX_TARGET_ALTITUDE_M: Final = 100_000.0
+
+
+class InputsConfig(_Model):
+    """The standard MAVLink inputs (common.xml): CAMERA_TRACKING_GEO_STATUS and ADSB_VEHICLE,
+    fused as position fixes (see :mod:`mavtrack.service.standard_inputs`).
+
+    Defaults, each on a stated principle (none tuned on a result):
+    ``max_fix_age_s`` is ``ownship.max_extrapolation_s``: neither message carries a time, so it
+    is placed on the vehicle's clock by its newest ownship fix plus the receiver's time since
+    that fix arrived, and that is not extrapolated further than the ownship itself is;
+    ``min_accuracy_m`` 1 cm, finer than any geolocation (a smaller value is a unit error);
+    ``max_accuracy_m`` 10 km, where a fix no longer says which target it is.
+    ADSB_VEHICLE carries no accuracy in common.xml, so it is assumed at the least that ADS-B
+    Out must meet (FAA 14 CFR 91.227): NACp 8, 95 % of fixes within 0.05 NM (92.6 m)
+    horizontally, which for a circular Gaussian is 2.448 sigma: 37.8 m per axis; a geometric
+    altitude at GVA 2 (45 m at 95 %, 1.96 sigma): 23 m; a pressure (QNH) altitude at RVSM's
+    bound on the altimetry system error (200 ft, 61 m), taken as one sigma (conservative:
+    non-RVSM aircraft are bound by no tighter figure). ``adsb_max_tslc_s`` is
+    ``track.coast_after_s``: an older report could not keep a track from coasting anyway.
+    """
+
+    max_fix_age_s: float = Field(
+        default=0.5, gt=0, le=60, description="the newest ownship fix older than this: refused"
+    )
+    min_accuracy_m: float = Field(
+        default=0.01, gt=0, le=1000, description="1 sigma, finer: refused"
+    )
+    max_accuracy_m: float = Field(
+        default=10_000.0, gt=0, le=MAX_DISTANCE_M, description="1 sigma, wider: refused"
+    )
+    adsb_horizontal_sigma_m: float = Field(
+        default=37.8, gt=0, le=MAX_DISTANCE_M, description="per axis: NACp 8 (92.6 m, 95 %)"
+    )
+    adsb_geometric_altitude_sigma_m: float = Field(
+        default=23.0, gt=0, le=MAX_DISTANCE_M, description="GVA 2 (45 m, 95 %)"
+    )
+    adsb_pressure_altitude_sigma_m: float = Field(
+        default=61.0, gt=0, le=MAX_DISTANCE_M, description="RVSM's 200 ft, as one sigma"
+    )
+    adsb_max_tslc_s: int = Field(
+        default=3, ge=0, le=255, description="a report older than this (tslc): refused"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> InputsConfig:
+        if self.min_accuracy_m >= self.max_accuracy_m:
+            raise ValueError("inputs.min_accuracy_m must be less than inputs.max_accuracy_m")
+        for name in (
+            "adsb_horizontal_sigma_m",
+            "adsb_geometric_altitude_sigma_m",
+            "adsb_pressure_altitude_sigma_m",
+        ):
+            if not self.min_accuracy_m <= getattr(self, name) <= self.max_accuracy_m:
+                raise ValueError(f"inputs.{name} must be within inputs.min/max_accuracy_m")
+        return self
+
+
 class TrackLifeConfig(_Model):
     """When a track stops being trusted (on the sender's clock, not the wall clock), and how
     many there may be. ``max_tracks_per_vehicle`` x ``service.max_vehicles`` (4,096) is about
@@ -689,6 +750,7 @@ class TrackerConfig(_Model):
     ownship: OwnshipConfig = OwnshipConfig()
     frame: FrameConfig = FrameConfig()
     validation: ValidationConfig = ValidationConfig()
+    inputs: InputsConfig = InputsConfig()
     track: TrackLifeConfig = TrackLifeConfig()
     sources: SourcesConfig = SourcesConfig()
     service: ServiceConfig = ServiceConfig()

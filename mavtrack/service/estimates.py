@@ -14,6 +14,11 @@ from mavtrack.mavlink.covariance import covariance_to_upper_triangle
 from mavtrack.mavlink.messages import MODE_PROBABILITY_LEN
 from mavtrack.tracker import TrackOutput
 
+# The tracker's own block of ICAO addresses: adsb_icao_base + target id modulo this (the
+# configuration keeps the block inside the 24 bits). Every ADSB_VEHICLE the tracker sends has an
+# address in it, so its own output can be told from traffic when it comes back as input.
+OWN_ICAO_SPAN = 0x10000
+
 ADSB_FLAGS = (
     dialect.ADSB_FLAGS_VALID_COORDS
     | dialect.ADSB_FLAGS_VALID_ALTITUDE
@@ -86,7 +91,7 @@ def adsb_message(e: Estimate, cfg: TrackerConfig) -> Message:
     """The estimate as ADS-B traffic, which QGroundControl and Mission Planner draw on a map."""
     v = e.vel_local_enu_mps
     return dialect.MAVLink_adsb_vehicle_message(
-        ICAO_address=(cfg.service.adsb_icao_base + e.target_id) & 0xFFFFFF,
+        ICAO_address=cfg.service.adsb_icao_base + e.target_id % OWN_ICAO_SPAN,
         lat=round(e.lat_deg * 1e7),
         lon=round(e.lon_deg * 1e7),
         altitude_type=dialect.ADSB_ALTITUDE_TYPE_GEOMETRIC,

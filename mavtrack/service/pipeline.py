@@ -6,21 +6,23 @@ the frames in the order they were received, which is why a replay gives the live
 
 Every frame is accounted for, per source (system id, component id):
 ``received = fused + sum(rejected by reason) + sum(ignored by kind)``. Each UAV (system id) has
-its own ownship history and its own tracks, keyed by the target id it reports. Time is the
-sender's: coasting and loss are judged on the UAV's clock (its ownship fixes), never the wall's.
+its own ownship history and its own tracks, keyed by the target id it reports (or, for the
+standard inputs of :mod:`.standard_inputs`, by a key of their own). Time is the sender's:
+coasting and loss are judged on the UAV's clock (its ownship fixes), never the wall's.
 """
 
 from __future__ import annotations
 
 import math
 from collections import Counter, OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from mavtrack.config import TrackerConfig, ValidationConfig
-from mavtrack.filter.measurement import range_bearing_elevation
+from mavtrack.filter.measurement import Measurement, range_bearing_elevation, relative_position
 from mavtrack.filter.models import measurement_noise
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import TARGET_MEASUREMENT, Frame, Message
@@ -38,7 +40,16 @@ from .binding import Address, SourceBinding
 from .counters import Event, SourceTable
 from .decision import FrameDecision
 from .estimates import Estimate, adsb_message, estimate_message, locate
-from .track_table import TrackTable
+from .standard_inputs import (
+    ADSB,
+    RESERVED_TARGET_ID_BASE,
+    STANDARD_INPUTS,
+    GeoFix,
+    adsb_fix,
+    camera_fix,
+    wire_target_id,
+)
+from .track_table import TrackKey, TrackTable
 
 OWNSHIP = "GLOBAL_POSITION_INT"
 
@@ -50,6 +61,7 @@ class Vehicle:
     timeline: OwnshipTimeline
     tracks: TrackTable
     last_heard_s: float | None = None  # the receiver's clock (None: no clock)
+    newest_fix_heard_s: float | None = None  # when the newest ownship fix came, same clock
 
     @property
     def ownship(self) -> OwnshipHistory:
@@ -137,15 +149,17 @@ class TrackerPipeline:
         if name == OWNSHIP and key[1] != self.cfg.ownship.component_id:
             src.ignored["ownship_other_component"] += 1  # a gimbal's, a companion's: not ours
             return FrameDecision(ignored="ownship_other_component")
-        if name not in (OWNSHIP, TARGET_MEASUREMENT):
+        if name not in (OWNSHIP, TARGET_MEASUREMENT, *STANDARD_INPUTS):
             src.ignored[name] += 1
             return FrameDecision(ignored=name)
         events: list[Event] = []  # this frame's, returned with its decision
         try:
             if name == OWNSHIP:
                 reason, estimates = self._ownship(key, frame.message, now_s, events)
-            else:
+            elif name == TARGET_MEASUREMENT:
                 reason, estimates = self._measurement(key, frame.message, now_s, events)
+            else:
+                reason, estimates = self._standard(key, name, frame.message, now_s, events)
         except Exception as exc:  # a bug must not take the service down: counted, reported
             reason, estimates = "internal_error", []
             detail = f"{type(exc).__name__}: {exc}"
@@ -239,13 +253,16 @@ class TrackerPipeline:
         )
         if isinstance(decision, Refused):
             return decision.reason, []
+        if decision.fix.time_s == v.ownship.last_time_s:  # the newest: the standard inputs' time
+            v.newest_fix_heard_s = now_s
         if isinstance(decision, NewTimeline):
             fix = decision.fix
             kind = "sender_restart" if decision.restart else "ownship_new_timeline"
             detail = f"clock from {decision.old_last_time_s:.3f}s to {fix.time_s:.3f}s"
             events.append(Event(kind, key, None, fix.time_s, detail))
             if decision.restart:  # another life of the sender: its targets start again
-                for target_id in v.tracks.clear():
+                for track_key in v.tracks.clear():
+                    target_id = wire_target_id(track_key)
                     events.append(Event("track_dropped", key, target_id, fix.time_s, "restart"))
             return None, self._age_tracks(key, v, fix, events)
         assert isinstance(decision, Accepted)
@@ -259,18 +276,17 @@ class TrackerPipeline:
         life = self.cfg.track
         out: list[Estimate] = []
         for aged in v.tracks.age(fix.time_s, life.coast_after_s, life.lost_after_s):
+            target_id = wire_target_id(aged.target_id)
             if aged.track.state is None:  # never got past its first measurement
                 self.lifecycle["tracks_expired_initiating"] += 1
-                events.append(Event("track_expired", key, aged.target_id, fix.time_s))
+                events.append(Event("track_expired", key, target_id, fix.time_s))
                 continue
             status = aged.status
-            events.append(Event(f"track_{status.name.lower()}", key, aged.target_id, fix.time_s))
+            events.append(Event(f"track_{status.name.lower()}", key, target_id, fix.time_s))
             predicted = aged.track.predicted(fix.time_s, fix.position_enu_m, status)
             time_usec = round(fix.time_s * 1e6)
             out.append(
-                locate(
-                    self.frame, aged.target_id, time_usec, predicted, fix.position_enu_m, aged.age_s
-                )
+                locate(self.frame, target_id, time_usec, predicted, fix.position_enu_m, aged.age_s)
             )
         return out
 
@@ -292,33 +308,110 @@ class TrackerPipeline:
         own = v.ownship.at(time_s)
         if isinstance(own, OwnshipRefusal):
             return own.value, []
-        track = v.tracks.get(m.target_id)
+        frame = self.frame
+
+        def measure() -> Measurement:
+            obs_lat, obs_lon, _ = frame.to_geodetic(own.position_enu_m)
+            rotation = frame.rotation_to_local(obs_lat, obs_lon)
+            z = np.array([m.range_m, m.bearing_rad, m.elevation_rad], dtype=np.float64)
+            r = measurement_noise(m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
+            return range_bearing_elevation(z, r, rotation)
+
+        return self._fuse(
+            key, v, m.target_id, time_s, m.time_usec, own.position_enu_m, measure, events
+        )
+
+    def _standard(
+        self,
+        key: tuple[int, int],
+        name: str,
+        m: Message,
+        now_s: float | None,
+        events: list[Event],
+    ) -> tuple[str | None, list[Estimate]]:
+        """A standard input (CAMERA_TRACKING_GEO_STATUS, ADSB_VEHICLE): a geolocated fix
+        minus the observer, through the position measurement model.
+
+        Time base: neither message carries a time, so the fix is placed on the vehicle's
+        clock (that of its GLOBAL_POSITION_INT, which the tracks run on) at its newest
+        ownship fix plus the receiver's time since that fix arrived (``now_s``; none in a
+        recording without receive times: the newest fix's time), less the fix's own age
+        (ADS-B's tslc). The vehicle sends both as it measures, over the same link, so the
+        link's delay cancels. The newest fix heard more than ``inputs.max_fix_age_s`` ago
+        leaves the vehicle's clock unknown: refused (``ownship_fix_stale``).
+        """
+        fix: GeoFix | str = (
+            adsb_fix(m, key, self.cfg) if name == ADSB else camera_fix(m, key[1], self.cfg)
+        )
+        if isinstance(fix, str):
+            return fix, []
+        v = self._vehicle(key[0], create=False, now_s=now_s, events=events)
+        newest = v.ownship.last_time_s if v is not None else None
+        if v is None or self.frame is None or newest is None:
+            return OwnshipRefusal.NO_FIX.value, []
+        since_fix_s = 0.0
+        if now_s is not None and v.newest_fix_heard_s is not None:
+            since_fix_s = max(0.0, now_s - v.newest_fix_heard_s)
+        if since_fix_s > self.cfg.inputs.max_fix_age_s:
+            return "ownship_fix_stale", []
+        time_s = newest + since_fix_s - fix.age_s
+        own = v.ownship.at(time_s)
+        if isinstance(own, OwnshipRefusal):
+            return own.value, []
+        frame = self.frame
+        target_enu_m = frame.to_enu(fix.lat_deg, fix.lon_deg, fix.alt_m)
+        z = target_enu_m - own.position_enu_m
+        if not float(np.linalg.norm(z)) <= self.cfg.validation.max_range_m:
+            return "range_beyond_limit", []
+
+        def measure() -> Measurement:
+            # R = C^T diag(sh^2, sh^2, sv^2) C: the accuracy is the target's local level's,
+            # C turns the tracker's ENU into it (a tilt of 0.1 deg per 11 km from the origin)
+            c = frame.rotation_to_local(fix.lat_deg, fix.lon_deg)
+            sh2, sv2 = fix.horizontal_sigma_m**2, fix.vertical_sigma_m**2
+            r = c.T @ np.diag([sh2, sh2, sv2]) @ c
+            return relative_position(z, 0.5 * (r + r.T))
+
+        time_usec = round(time_s * 1e6)
+        return self._fuse(key, v, fix.key, time_s, time_usec, own.position_enu_m, measure, events)
+
+    def _fuse(
+        self,
+        key: tuple[int, int],
+        v: Vehicle,
+        track_key: TrackKey,
+        time_s: float,
+        time_usec: int,
+        observer_enu_m: np.ndarray,
+        measure: Callable[[], Measurement],
+        events: list[Event],
+    ) -> tuple[str | None, list[Estimate]]:
+        """One measurement into its track (started if new), in time order; the estimate."""
+        assert self.frame is not None
+        target_id = wire_target_id(track_key)
+        track = v.tracks.get(track_key)
         if track is None:
             track = Track(self.estimator)
-            evicted = v.tracks.add(m.target_id, track)
+            evicted = v.tracks.add(track_key, track)
             if evicted is not None:
                 self.lifecycle["tracks_evicted"] += 1
-                events.append(Event("track_evicted", key, evicted[0], time_s, "table full"))
-            events.append(Event("track_started", key, m.target_id, time_s))
+                gone = wire_target_id(evicted[0])
+                events.append(Event("track_evicted", key, gone, time_s, "table full"))
+            events.append(Event("track_started", key, target_id, time_s))
         last = track.last_time_s
         if last is not None and time_s <= last:
             return ("duplicate" if time_s == last else "out_of_order"), []
-        obs_lat, obs_lon, _ = self.frame.to_geodetic(own.position_enu_m)
-        rotation = self.frame.rotation_to_local(obs_lat, obs_lon)
-        z = np.array([m.range_m, m.bearing_rad, m.elevation_rad], dtype=np.float64)
-        r = measurement_noise(m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
-        measurement = range_bearing_elevation(z, r, rotation)
-        out: TrackOutput = track.process(time_s, measurement, own.position_enu_m)
-        v.tracks.measured(m.target_id)
+        out: TrackOutput = track.process(time_s, measure(), observer_enu_m)
+        v.tracks.measured(track_key)
         if out.structure_changed:  # the VSIMM switched its maneuver model group
             kind = "maneuver_group_on" if out.maneuver else "maneuver_group_off"
             self.lifecycle[kind] += 1
-            events.append(Event(kind, key, m.target_id, time_s))
+            events.append(Event(kind, key, target_id, time_s))
         if not track.healthy():
-            v.tracks.remove(m.target_id)
-            events.append(Event("track_diverged", key, m.target_id, time_s, "covariance"))
+            v.tracks.remove(track_key)
+            events.append(Event("track_diverged", key, target_id, time_s, "covariance"))
             return "track_diverged", []
-        estimate = locate(self.frame, m.target_id, m.time_usec, out, own.position_enu_m)
+        estimate = locate(self.frame, target_id, time_usec, out, observer_enu_m)
         return ("outlier" if out.gated else None), [estimate]
 
 
@@ -332,6 +425,8 @@ def invalid_measurement(m: Message, limits: ValidationConfig | None = None) -> s
     lim = limits if limits is not None else ValidationConfig()
     values = (m.range_m, m.bearing_rad, m.elevation_rad)
     sigmas = (m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
+    if m.target_id >= RESERVED_TARGET_ID_BASE:  # the standard inputs' tracks on the wire
+        return "target_id_reserved"
     if not all(math.isfinite(v) for v in (*values, *sigmas)):
         return "not_finite"
     if m.range_m <= 0.0:

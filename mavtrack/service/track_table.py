@@ -20,15 +20,35 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from mavtrack.tracker import Track, TrackStatus
+
+
+class InputKey(NamedTuple):
+    """A track fed by a standard input: its namespace ("camera", "adsb") and its id there.
+
+    A key space of its own: it never equals a MAVTRACK_TARGET_MEASUREMENT track's key (that
+    message's ``target_id``, a plain int), whatever the numbers.
+    """
+
+    kind: str
+    ident: int
+
+
+TrackKey = int | InputKey
+
+
+def _order(key: TrackKey) -> tuple[int, str, int]:
+    """The project's target ids first, in order, then each standard input's."""
+    return (0, "", key) if isinstance(key, int) else (1, key.kind, key.ident)
 
 
 @dataclass(frozen=True)
 class Aged:
     """A track that changed state at a fix: COASTING (kept) or LOST (deleted)."""
 
-    target_id: int
+    target_id: TrackKey
     track: Track
     status: TrackStatus
     age_s: float
@@ -40,11 +60,11 @@ class TrackTable:
             raise ValueError(f"max_tracks must be >= 1, got {max_tracks}")
         self.max_tracks = max_tracks
         # three queues, each in the order its tracks were last measured (stalest first)
-        self._initiating: OrderedDict[int, Track] = OrderedDict()  # one measurement so far
-        self._live: OrderedDict[int, Track] = OrderedDict()
-        self._coasting: OrderedDict[int, Track] = OrderedDict()
+        self._initiating: OrderedDict[TrackKey, Track] = OrderedDict()  # one measurement so far
+        self._live: OrderedDict[TrackKey, Track] = OrderedDict()
+        self._coasting: OrderedDict[TrackKey, Track] = OrderedDict()
 
-    def _queues(self) -> tuple[OrderedDict[int, Track], ...]:
+    def _queues(self) -> tuple[OrderedDict[TrackKey, Track], ...]:
         return (self._coasting, self._initiating, self._live)  # the order of eviction
 
     def __len__(self) -> int:
@@ -53,20 +73,20 @@ class TrackTable:
     def __contains__(self, target_id: object) -> bool:
         return any(target_id in q for q in self._queues())
 
-    def __iter__(self) -> Iterator[int]:
+    def __iter__(self) -> Iterator[TrackKey]:
         return iter(self.ids())
 
-    def ids(self) -> list[int]:
-        return sorted(t for q in self._queues() for t in q)
+    def ids(self) -> list[TrackKey]:
+        return sorted((t for q in self._queues() for t in q), key=_order)
 
-    def get(self, target_id: int) -> Track | None:
+    def get(self, target_id: TrackKey) -> Track | None:
         for q in self._queues():
             track = q.get(target_id)
             if track is not None:
                 return track
         return None
 
-    def add(self, target_id: int, track: Track) -> tuple[int, Track] | None:
+    def add(self, target_id: TrackKey, track: Track) -> tuple[TrackKey, Track] | None:
         """Keep a new track; returns the one evicted to make room for it, if any: the stalest
         coasting track, else the stalest initiating one (a false alarm, most likely), else
         the stalest tracking one."""
@@ -77,7 +97,7 @@ class TrackTable:
         self._initiating[target_id] = track
         return evicted
 
-    def measured(self, target_id: int) -> None:
+    def measured(self, target_id: TrackKey) -> None:
         """A measurement reached the track: it is the freshest of its queue now."""
         track = self.get(target_id)
         if track is None:
@@ -85,11 +105,11 @@ class TrackTable:
         self.remove(target_id)
         (self._initiating if track.state is None else self._live)[target_id] = track
 
-    def remove(self, target_id: int) -> None:
+    def remove(self, target_id: TrackKey) -> None:
         for q in self._queues():
             q.pop(target_id, None)
 
-    def clear(self) -> list[int]:
+    def clear(self) -> list[TrackKey]:
         ids = self.ids()
         for q in self._queues():
             q.clear()
