@@ -10,6 +10,7 @@ from pathlib import Path
 
 from . import __version__
 from .config import ConfigError, TrackerConfig, load_scenario, load_tracker
+from .mavlink.endpoints import parse_endpoint
 from .mavlink.signing import SigningKey, load_key
 
 
@@ -247,6 +248,15 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _link(text: str) -> str:
+    """A connection string (mavtrack.mavlink.endpoints), checked here: a bad one exits 2."""
+    try:
+        parse_endpoint(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def _add_set(
     p: argparse.ArgumentParser,
     what: str = "override a value of the config file, e.g. filter.sigma_w_mps2=1.0",
@@ -308,7 +318,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     si = sub.add_parser("sim", help="the simulated UAV: ownship and target measurements")
     si.add_argument("--scenario", type=Path, default=Path("config/scenario2.toml"))
-    si.add_argument("--out", default="udpout:127.0.0.1:14560", help="where to send (udpout:H:P)")
+    si.add_argument(
+        "--out",
+        type=_link,
+        default="udpout:127.0.0.1:14560",
+        help="where to send: udpout:H:P, udpbcast:A:P, tcp:H:P, tcpin:H:P, DEVICE,BAUD",
+    )
     si.add_argument("--speed", type=_positive_float, default=1.0, help="times real time")
     si.add_argument("--seed", type=int, default=1)
     si.add_argument("--tlog", type=Path, help="record what is sent")
@@ -330,8 +345,8 @@ def build_parser() -> argparse.ArgumentParser:
     si.set_defaults(func=_sim)
 
     se = sub.add_parser("serve", help="the tracker service")
-    se.add_argument("--in", dest="listen", default="udpin:0.0.0.0:14560")
-    se.add_argument("--out", default="udpout:127.0.0.1:14570")
+    se.add_argument("--in", dest="listen", type=_link, default="udpin:0.0.0.0:14560")
+    se.add_argument("--out", type=_link, default="udpout:127.0.0.1:14570")
     se.add_argument(
         "--config",
         type=Path,
@@ -344,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     se.set_defaults(func=_serve)
 
     st = sub.add_parser("station", help="the guidance-station receiver")
-    st.add_argument("--in", dest="listen", default="udpin:0.0.0.0:14570")
+    st.add_argument("--in", dest="listen", type=_link, default="udpin:0.0.0.0:14570")
     st.add_argument("--csv", type=Path, help="write every estimate here")
     st.add_argument("--truth", type=Path, help="truth CSV from 'mavtrack sim --truth': score it")
     st.add_argument("--tlog", type=Path)

@@ -1,4 +1,4 @@
-"""The simulated UAV process, behind ``mavtrack sim``: a planned flight sent over MAVLink UDP.
+"""The simulated UAV process, behind ``mavtrack sim``: a planned flight sent over MAVLink.
 
 :func:`run_uav` sends the messages of :func:`sim.uav_plan.plan` (whose docstring says what is on
 the wire: clock, frames, heights, the exact GPS, the noise) over a ``udpout`` link paced in real
@@ -26,7 +26,7 @@ from mavtrack.mavlink import Codec, Message, TlogWriter, dialect
 from mavtrack.mavlink.signing import SigningKey
 from mavtrack.service.clock import wall_usec
 from mavtrack.service.heartbeat import heartbeat as service_heartbeat
-from mavtrack.service.udp import UdpLink
+from mavtrack.service.links import Link, open_link
 
 from .ownship_tlog import OwnshipRecording, read_ownship_tlog
 from .truth_csv import write_truth_csv
@@ -48,7 +48,7 @@ class _Sender:
     """Encodes, sends (one packet per datagram) and logs; counts what went out."""
 
     codec: Codec
-    link: UdpLink
+    link: Link
     tlog: TlogWriter | None
     sent: Counter[str] = field(default_factory=Counter)
 
@@ -132,7 +132,7 @@ async def run_uav(
         write_truth_csv(truth_path, plan.truth)
     loop = asyncio.get_running_loop()
     stop_event = stop if stop is not None else asyncio.Event()
-    link = await UdpLink.open(out)
+    link = await open_link(out)
     tlog: TlogWriter | None = None
     try:
         if tlog_path is not None:

@@ -58,9 +58,21 @@ def test_console_entry_point_runs_as_module() -> None:
     assert proc.stdout.startswith("mavtrack ")
 
 
-def test_bad_connection_string_is_a_clear_error(capsys) -> None:
-    assert main(["serve", "--in", "tcp:1.2.3.4:5", "--out", "udpout:127.0.0.1:9"]) == 2
-    assert "bad connection string 'tcp:1.2.3.4:5'" in capsys.readouterr().err
+@pytest.mark.parametrize(
+    ("argv", "why"),
+    [
+        (["serve", "--in", "tcp:1.2.3.4:0"], "tcp port must be in 1..65535"),
+        (["serve", "--out", "tcpin::5760"], "host must not be empty"),
+        (["sim", "--out", "/dev/ttyUSB0,fast"], "baud must be a number"),
+        (["station", "--in", "ftp:h:1"], "scheme 'ftp' is not one of"),
+    ],
+)
+def test_bad_connection_string_is_a_clear_error_exit_2(capsys, argv, why) -> None:
+    with pytest.raises(SystemExit) as info:  # argparse: checked before anything starts
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"bad connection string {argv[2]!r}" in err and why in err
 
 
 def test_replay_of_a_recording_without_measurements(tmp_path: Path, capsys) -> None:

@@ -1,4 +1,4 @@
-"""The wire: mavtrack's MAVLink dialect, a sans-IO codec, tlogs and connection strings.
+"""The wire: mavtrack's MAVLink dialect, a sans-IO codec and framer, tlogs, connection strings.
 
 ``mavtrack.xml`` is the source of truth; ``generated/`` is produced from it by
 ``python -m mavtrack.mavlink.generate`` and never edited. Only this package imports pymavlink.
@@ -16,7 +16,13 @@ from mavtrack.mavlink.covariance import (
     covariance_from_upper_triangle,
     covariance_to_upper_triangle,
 )
-from mavtrack.mavlink.endpoints import UdpEndpoint, parse_endpoint
+from mavtrack.mavlink.endpoints import (
+    Endpoint,
+    SerialEndpoint,
+    TcpEndpoint,
+    UdpEndpoint,
+    parse_endpoint,
+)
 from mavtrack.mavlink.generated import mavtrack as dialect
 from mavtrack.mavlink.messages import (
     TARGET_MEASUREMENT,
@@ -38,10 +44,13 @@ __all__ = [
     "TRACK_ESTIMATE_ID",
     "Codec",
     "DecodeResult",
+    "Endpoint",
     "Frame",
     "MeasurementFlags",
     "Message",
     "RejectCounts",
+    "SerialEndpoint",
+    "TcpEndpoint",
     "TlogDefect",
     "TlogReader",
     "TlogRecord",

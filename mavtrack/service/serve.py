@@ -1,6 +1,7 @@
 """``mavtrack serve``: the tracker service, an asyncio process.
 
-Receives MAVLink 2 on one UDP endpoint (the UAV's ownship positions and target measurements),
+Receives MAVLink 2 on one link (the UAV's ownship positions and target measurements; UDP, TCP
+or serial, see :mod:`mavtrack.service.links`),
 runs the pipeline, sends every estimate (MAVTRACK_TRACK_ESTIMATE and ADSB_VEHICLE) on another,
 and says HEARTBEAT on both once a second as an onboard computer. Tasks run in one TaskGroup;
 SIGINT and SIGTERM stop it cleanly: what is queued is processed, the tlog is closed on a record
@@ -29,8 +30,8 @@ from mavtrack.mavlink.signing_state import SigningStateStore, open_store, save_a
 from .binding import Address
 from .clock import wall_usec
 from .heartbeat import heartbeat, send_heartbeats
+from .links import Link, describe_bound, open_link
 from .pipeline import TrackerPipeline
-from .udp import UdpLink
 
 YIELD_EVERY = 64  # frames (or datagrams of junk) between yields to the loop (heartbeats, ...)
 
@@ -98,13 +99,13 @@ class TrackerService:
             self.tlog_errors += 1
             self.log.log("tlog", f"cannot write the tlog: {exc}", self._clock_s())
 
-    def answer(self, link: UdpLink, address: Address) -> None:
+    def answer(self, link: Link, address: Address) -> None:
         """Let a ``udpin`` link answer ``address``, the sender of a fused frame: the last one
         the tracker believed (a stranger's junk, or any frame it did not fuse, never moves it;
         what only signing protects against: a stranger's own vehicle, fused, does)."""
         link.answer(address)
 
-    def send(self, message: Message, out: UdpLink) -> None:
+    def send(self, message: Message, out: Link) -> None:
         """Encode and send one message; one that cannot be encoded is counted, never raised."""
         try:
             raw = self.encode(message)
@@ -125,7 +126,7 @@ class TrackerService:
                 self.log.log(f"decode:{reason}", f"rejected {n} x {reason} (decode)", now_s)
         return result.frames
 
-    def process_frame(self, frame: Frame, address: Address | None, out: UdpLink) -> bool:
+    def process_frame(self, frame: Frame, address: Address | None, out: Link) -> bool:
         """Run one frame through the pipeline and send what it gives; True if it was fused
         (its sender is one a ``udpin`` link may answer)."""
         now_s = self._clock_s()
@@ -141,14 +142,14 @@ class TrackerService:
             self.log.log(f"event:{event.kind}", f"event {event}", now_s)
         return decision.fused
 
-    def process_datagram(self, data: bytes, out: UdpLink, address: Address | None = None) -> bool:
+    def process_datagram(self, data: bytes, out: Link, address: Address | None = None) -> bool:
         """Every frame of one datagram; True if any was fused."""
         answered = False
         for frame in self.decode(data):
             answered = self.process_frame(frame, address, out) or answered
         return answered
 
-    def counters(self, links: dict[str, UdpLink]) -> dict[str, Any]:
+    def counters(self, links: dict[str, Link]) -> dict[str, Any]:
         for link in links.values():
             link.refresh_kernel_drops()
         return {
@@ -161,7 +162,7 @@ class TrackerService:
             "links": {name: vars(link.counters) for name, link in links.items()},
         }
 
-    def counters_message(self, links: dict[str, UdpLink]) -> Message:
+    def counters_message(self, links: dict[str, Link]) -> Message:
         totals = self.pipeline.totals()
         return dialect.MAVLink_mavtrack_service_counters_message(
             uptime_ms=int((self._clock_s() - self.started_s) * 1000) & 0xFFFFFFFF,
@@ -177,7 +178,7 @@ class TrackerService:
         )
 
 
-async def _receive(service: TrackerService, inbound: UdpLink, outbound: UdpLink) -> None:
+async def _receive(service: TrackerService, inbound: Link, outbound: Link) -> None:
     """Frames in, estimates out; the loop is given back every ``YIELD_EVERY`` frames, so that
     a datagram packed with frames cannot hold it (heartbeats, signals) for longer than that."""
     n = 0
@@ -196,7 +197,7 @@ async def _receive(service: TrackerService, inbound: UdpLink, outbound: UdpLink)
             await asyncio.sleep(0)
 
 
-async def _report(service: TrackerService, links: dict[str, UdpLink], interval_s: float) -> None:
+async def _report(service: TrackerService, links: dict[str, Link], interval_s: float) -> None:
     while True:
         await asyncio.sleep(interval_s)
         print(f"counters {json.dumps(service.counters(links))}", file=sys.stderr, flush=True)
@@ -242,14 +243,14 @@ async def run_service(
     stop = stop or asyncio.Event()
     tlog = TlogWriter(tlog_path) if tlog_path is not None else None
     try:
-        inbound = await UdpLink.open(listen, queue_size=cfg.service.queue_size)
-        async with inbound, await UdpLink.open(send_to) as outbound:
+        inbound = await open_link(listen, queue_size=cfg.service.queue_size)
+        async with inbound, await open_link(send_to) as outbound:
             service = TrackerService(cfg, tlog, signing_key)
             # before the first datagram is decoded; a corrupt file raises SigningStateError
             store = open_store(signing_state, service.codec, cfg.service.log_interval_s, _log)
             links = {"in": inbound, "out": outbound}
-            host, port = inbound.local_address[:2]
-            print(f"listening on udpin:{host}:{port}", file=sys.stderr, flush=True)
+            port = inbound.local_address[1]
+            print(f"listening on {describe_bound(inbound, listen)}", file=sys.stderr, flush=True)
             if signing_key is not None:
                 print(f"signing with key {signing_key.fingerprint}", file=sys.stderr, flush=True)
             if ready is not None:

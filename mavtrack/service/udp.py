@@ -6,7 +6,10 @@ frame from that datagram (with a signing key, the codec returns only verified fr
 link never moves its peer by itself: mavutil's udpin answers whoever sent last, so one junk
 datagram a second from a stranger would take every reply (with signing on, too). A
 ``udpout`` link sends to HOST:PORT from an ephemeral port and also receives the replies; its
-peer is fixed.
+peer is fixed. A ``udpbcast`` link is a ``udpout`` to a broadcast address (SO_BROADCAST on)
+that hears replies; once its owner names a replier with :meth:`UdpLink.answer` (as for udpin:
+after a valid frame of it) it sends to that replier alone, as mavutil's udpbcast does after the
+first reply it hears (mavutil takes any reply; here, as for udpin, only one the owner accepts).
 Received datagrams wait in a bounded queue: when it is full the oldest is dropped and counted,
 so a flood can cost data but never memory or responsiveness. Before that queue stands the
 kernel's socket buffer: asyncio reads one datagram per loop iteration, so under a flood it is
@@ -25,7 +28,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from mavtrack.mavlink.endpoints import UdpEndpoint, parse_endpoint
+from mavtrack.mavlink.endpoints import UdpEndpoint, parse_udp_endpoint
 
 Address = tuple[Any, ...]
 
@@ -69,10 +72,11 @@ class UdpLink:
         self._ready = asyncio.Event()
         self._transport: asyncio.DatagramTransport | None = None
         self._peer: Address | None = None
+        self._broadcasting = False  # udpbcast before answer() named a replier
 
     @classmethod
     async def open(cls, endpoint: UdpEndpoint | str, queue_size: int = 4096) -> UdpLink:
-        ep = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
+        ep = parse_udp_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
         link = cls(ep, queue_size)
         loop = asyncio.get_running_loop()
         family = socket.AF_INET6 if ":" in ep.host else socket.AF_INET
@@ -81,9 +85,11 @@ class UdpLink:
                 lambda: _Protocol(link), local_addr=(ep.host, ep.port), family=family
             )
         else:
+            broadcast = ep.direction == "udpbcast"
             transport, _ = await loop.create_datagram_endpoint(
-                lambda: _Protocol(link), family=family
+                lambda: _Protocol(link), family=family, allow_broadcast=broadcast
             )
+            link._broadcasting = broadcast
             info = await loop.getaddrinfo(ep.host, ep.port, family=family, type=socket.SOCK_DGRAM)
             link._peer = info[0][4]
         sock = transport.get_extra_info("socket")
@@ -133,9 +139,15 @@ class UdpLink:
 
         Call it with a datagram's sender once a valid frame (with a key: a verified one) was
         decoded from that datagram, from a source the owner accepts: received bytes alone never
-        move the peer. On a udpout link it does nothing (its peer is HOST:PORT) and is False.
+        move the peer. On a udpout link it does nothing (its peer is HOST:PORT) and is False;
+        on udpbcast the first one ends the broadcast (True, not counted as a move), later ones
+        move the peer as on udpin.
         """
-        if not self.endpoint.is_listener or addr == self._peer:
+        if self._broadcasting:  # udpbcast: the first replier its owner names (not a move)
+            self._broadcasting = False
+            self._peer = addr
+            return True
+        if self.endpoint.direction == "udpout" or addr == self._peer:
             return False
         if self._peer is not None:
             self.counters.peer_changes += 1

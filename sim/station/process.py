@@ -12,12 +12,11 @@ from pathlib import Path
 from typing import Any, Final
 
 from mavtrack.mavlink import Codec, TlogWriter
-from mavtrack.mavlink.endpoints import UdpEndpoint
 from mavtrack.mavlink.signing import SigningKey
 from mavtrack.mavlink.signing_state import DEFAULT_SAVE_INTERVAL_S, SigningStateError, open_store
 from mavtrack.service.binding import FixedAddress, SourceKey, parse_source
 from mavtrack.service.clock import wall_usec
-from mavtrack.service.udp import UdpLink
+from mavtrack.service.links import describe_bound, open_link
 
 from .csv_out import EstimateCsvWriter
 from .outcome import final_outcome, leaf_messages
@@ -88,10 +87,10 @@ async def run_station(
         if tlog_path is not None:
             Path(tlog_path).parent.mkdir(parents=True, exist_ok=True)
             tlog = files.enter_context(TlogWriter(tlog_path))
-        link = await UdpLink.open(listen)
+        link = await open_link(listen)
         files.callback(link.close)
         session = Session(link, station, csv_writer, tlog, show_interval_s)
-        bound = _bound_endpoint(link)
+        bound = describe_bound(link, listen)
         print(f"listening on {bound}", file=sys.stderr, flush=True)
         if on_listening is not None:
             on_listening(bound)
@@ -109,11 +108,6 @@ async def run_station(
 def _parse_trackers(trackers: Sequence[str]) -> dict[SourceKey, FixedAddress | None]:
     """``--tracker`` values (:func:`parse_source`: HOST an IP address, in the socket's form)."""
     return dict(parse_source(text) for text in trackers)
-
-
-def _bound_endpoint(link: UdpLink) -> str:
-    host, port = link.local_address[:2]
-    return str(UdpEndpoint("udpin", str(host), int(port)))
 
 
 # -- the command line ----------------------------------------------------------------------------

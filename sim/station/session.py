@@ -15,7 +15,8 @@ from mavtrack.mavlink.signing_state import (
     save_and_log,
 )
 from mavtrack.service.clock import wall_usec
-from mavtrack.service.udp import Address, UdpLink
+from mavtrack.service.links import Link
+from mavtrack.service.udp import Address
 
 from .csv_out import EstimateCsvWriter
 from .estimate import StationEstimate, format_estimate
@@ -39,7 +40,7 @@ class Session:
 
     def __init__(
         self,
-        link: UdpLink,
+        link: Link,
         station: Station,
         csv_writer: EstimateCsvWriter | None,
         tlog: TlogWriter | None,

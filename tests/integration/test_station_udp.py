@@ -319,7 +319,7 @@ def test_main_exits_1_when_scoring_fails(tmp_path: Path, scenario2: ScenarioConf
 def test_main_exits_1_on_a_bad_connection_string(capsys: pytest.CaptureFixture[str]) -> None:
     from sim.station import main
 
-    assert main("tcp:127.0.0.1:1") == 1
+    assert main("ftp:127.0.0.1:1") == 1  # (tcp: is a link now)
     out, err = capsys.readouterr()
     assert "bad connection string" in err
     assert json.loads(out.strip().splitlines()[-1]) == {"process": "station", "counters": {}}

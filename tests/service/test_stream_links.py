@@ -1,0 +1,320 @@
+"""tcp:, tcpin:, serial and udpbcast links on real sockets and a pseudo-terminal pair.
+
+Every wait is for an event or a condition, with a deadline as its upper bound only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import termios
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mavtrack.config import TrackerConfig
+from mavtrack.mavlink import Codec, SerialEndpoint, TcpEndpoint, dialect
+from mavtrack.mavlink.stream import StreamFramer
+from mavtrack.service.links import open_link
+from mavtrack.service.serve import run_service
+from mavtrack.service.stream_links import SerialLink, TcpClientLink, TcpServerLink
+from mavtrack.service.udp import UdpLink
+from tests.service.conftest import measurement_frame, ownship_frame
+
+DEADLINE_S = 10.0
+FAST = {"reconnect_min_s": 0.01, "reconnect_max_s": 0.05}
+
+
+async def until(condition: Callable[[], bool], what: str) -> None:
+    """Wait for ``condition`` (checked on every loop turn, a few ms apart); fail at the deadline."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + DEADLINE_S
+    while not condition():
+        if loop.time() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        await asyncio.sleep(0.005)
+
+
+def heartbeat(codec: Codec) -> bytes:
+    return codec.encode(dialect.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+
+
+async def read_frames(reader: asyncio.StreamReader, n: int) -> list[str]:
+    framer, codec, names = StreamFramer(), Codec(0, 0), []
+    while len(names) < n:
+        chunk = await asyncio.wait_for(reader.read(4096), DEADLINE_S)
+        assert chunk, "the link closed"
+        for packet in framer.feed(chunk):
+            names += [f.name for f in codec.decode(packet).frames]
+    return names
+
+
+# -- tcpin: the tracker service listening, a vehicle connecting, dropping, coming back ------
+
+
+async def _vehicle(
+    port: int, uav: Codec, t0: float, seconds: int, rng: np.random.Generator
+) -> list[str]:
+    """Connect, send ``seconds`` of ownship (5 Hz) and measurements (1 Hz), each frame in two
+    writes (split across reads); return what the tracker sent back on this connection."""
+    reader, writer = await asyncio.open_connection("127.0.0.1", port)
+    try:
+        for k in range(seconds * 5):
+            t = t0 + k / 5
+            frames = [ownship_frame(uav, t)]
+            if k % 5 == 0:
+                frames.append(measurement_frame(uav, t, rng))
+            for frame in frames:
+                writer.write(frame[:7])
+                await writer.drain()
+                writer.write(frame[7:])
+                await writer.drain()
+        return await read_frames(reader, 1)  # the tracker's HEARTBEAT comes back on TCP
+    finally:
+        writer.close()
+        with contextlib.suppress(OSError):
+            await writer.wait_closed()
+
+
+async def _serve_over_tcpin() -> tuple[dict[str, Any], Counter[str], list[str], list[str]]:
+    stop = asyncio.Event()
+    ready: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+    estimates: Counter[str] = Counter()
+    async with await UdpLink.open("udpin:127.0.0.1:0") as station:
+        out = f"udpout:127.0.0.1:{station.local_address[1]}"
+        service = asyncio.create_task(
+            run_service(TrackerConfig(), "tcpin:127.0.0.1:0", out, stop=stop, ready=ready)
+        )
+        port = await asyncio.wait_for(ready, DEADLINE_S)
+        codec, uav, rng = Codec(255, 190), Codec(1, 1), np.random.default_rng(5)
+
+        async def estimates_reach(n: int) -> None:
+            async with asyncio.timeout(DEADLINE_S):  # heartbeats keep coming: one deadline
+                while estimates["MAVTRACK_TRACK_ESTIMATE"] < n:
+                    data, _ = await station.recv()
+                    estimates.update(f.name for f in codec.decode(data).frames)
+
+        first = await _vehicle(port, uav, 0.0, 5, rng)
+        await estimates_reach(5)
+        second = await _vehicle(port, uav, 5.0, 5, rng)  # a new connection, a new source port
+        await estimates_reach(10)
+        stop.set()
+        counters = await asyncio.wait_for(service, DEADLINE_S)
+    return counters, estimates, first, second
+
+
+def test_serve_on_tcpin_tracks_a_vehicle_that_drops_and_reconnects() -> None:
+    counters, estimates, first, second = asyncio.run(_serve_over_tcpin())
+    assert estimates["MAVTRACK_TRACK_ESTIMATE"] == 10  # one a measurement, both connections
+    assert first == ["HEARTBEAT"] and second == ["HEARTBEAT"]
+    link = counters["links"]["in"]
+    assert link["connections"] == 2 and link["reconnects"] == 1
+    assert link["datagrams_received"] == 2 * (25 + 5)  # every frame, whole, none junk
+    src = counters["sources"]["1/1"]
+    assert src["rejected"] == {}  # the reconnected vehicle is the same source: not refused
+    assert counters["decode_rejected"] == {}
+
+
+# -- tcp: a client that reconnects after its server restarts ---------------------------------
+
+
+class _Server:
+    """A test TCP server: collects what each connection sends, can send to the last one."""
+
+    def __init__(self) -> None:
+        self.received: list[bytes] = []
+        self.writers: list[asyncio.StreamWriter] = []
+        self.server: asyncio.Server | None = None
+
+    async def start(self, port: int = 0) -> int:
+        self.server = await asyncio.start_server(
+            self._client, "127.0.0.1", port, reuse_address=True
+        )
+        sockname: tuple[str, int] = self.server.sockets[0].getsockname()
+        return sockname[1]
+
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        self.writers.append(writer)
+        framer = StreamFramer()
+        while chunk := await reader.read(4096):
+            self.received += framer.feed(chunk)
+
+    async def stop(self) -> None:
+        assert self.server is not None
+        self.server.close()
+        for writer in self.writers:
+            writer.close()
+        await self.server.wait_closed()
+
+
+async def _client_reconnects() -> dict[str, Any]:
+    server = _Server()
+    port = await server.start()
+    peer = Codec(1, 1)
+    link = await TcpClientLink.open(
+        TcpEndpoint("tcp", "127.0.0.1", port), send_queue_size=3, **FAST
+    )
+    async with link:
+        await asyncio.wait_for(link.connected.wait(), DEADLINE_S)
+        server.writers[-1].write(heartbeat(peer))  # frames in ...
+        data, address = await asyncio.wait_for(link.recv(), DEADLINE_S)
+        assert Codec(0, 0).decode(data).frames[0].name == "HEARTBEAT"
+        assert address == ("127.0.0.1", port)
+        ours = Codec(9, 9)
+        assert link.send(heartbeat(ours))  # ... and out
+        await until(lambda: len(server.received) == 1, "the first frame at the server")
+
+        await server.stop()  # the vehicle restarts
+        await until(lambda: not link.connected.is_set(), "the drop")
+        await until(lambda: link.counters.connect_failures >= 2, "refused reconnects")
+        sent_while_down = [heartbeat(ours) for _ in range(5)]
+        assert all(link.send(frame) for frame in sent_while_down)  # queued, 3 kept
+        assert link.peer is None
+
+        server.received.clear()
+        await server.start(port)  # the same port, as SITL after a restart
+        await asyncio.wait_for(link.connected.wait(), DEADLINE_S)
+        await until(lambda: len(server.received) == 3, "the queued frames")
+        assert server.received == sent_while_down[2:]  # the newest three, in order
+        server.writers[-1].write(heartbeat(peer))
+        _, address = await asyncio.wait_for(link.recv(), DEADLINE_S)
+        assert address == ("127.0.0.1", port)  # the same far end: the source stays bound
+        counters = vars(link.counters).copy()
+        await server.stop()
+    return counters
+
+
+def test_tcp_client_reconnects_after_the_server_restarts_and_counts_it() -> None:
+    c = asyncio.run(_client_reconnects())
+    assert c["connections"] == 2 and c["reconnects"] == 1 and c["disconnects"] == 1
+    assert c["connect_failures"] >= 2
+    assert c["send_queued"] == 5 and c["send_dropped_overflow"] == 2
+    assert c["datagrams_sent"] == 1 + 3 and c["datagrams_received"] == 2
+
+
+async def _connect_fails_while_nobody_listens() -> dict[str, Any]:
+    probe = await asyncio.start_server(lambda r, w: None, "127.0.0.1", 0)
+    port = probe.sockets[0].getsockname()[1]
+    probe.close()
+    await probe.wait_closed()
+    async with await open_link(f"tcp:127.0.0.1:{port}", **FAST) as link:
+        await until(lambda: link.counters.connect_failures >= 3, "three failures")
+        return vars(link.counters).copy()
+
+
+def test_tcp_client_keeps_trying_with_a_bounded_backoff() -> None:
+    c = asyncio.run(_connect_fails_while_nobody_listens())
+    assert c["connections"] == 0 and c["connect_failures"] >= 3
+    assert any("Connect" in e or "refused" in e for e in c["errors"])
+
+
+# -- tcpin: the newest client replaces the one before ----------------------------------------
+
+
+async def _second_client() -> tuple[dict[str, Any], bytes, list[str]]:
+    link = await TcpServerLink.open(TcpEndpoint("tcpin", "127.0.0.1", 0))
+    async with link:
+        port = link.local_address[1]
+        _, w1 = await asyncio.open_connection("127.0.0.1", port)
+        r1 = _
+        await until(lambda: link.counters.connections == 1, "the first client")
+        r2, w2 = await asyncio.open_connection("127.0.0.1", port)
+        await until(lambda: link.counters.connections == 2, "the second client")
+        eof = await asyncio.wait_for(r1.read(), DEADLINE_S)  # the first is closed
+        assert link.send(heartbeat(Codec(1, 191)))
+        names = await read_frames(r2, 1)  # the newest gets what is sent
+        w1.close()
+        w2.close()
+        return vars(link.counters).copy(), eof, names
+
+
+def test_tcpin_the_newest_client_replaces_the_old() -> None:
+    c, eof, names = asyncio.run(_second_client())
+    assert eof == b"" and names == ["HEARTBEAT"]
+    assert c["clients_replaced"] == 1 and c["reconnects"] == 1
+
+
+# -- serial: a pseudo-terminal pair -------------------------------------------------------
+
+
+async def _serial_both_ways() -> tuple[dict[str, Any], list[str], list[str], int]:
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    loop = asyncio.get_running_loop()
+    try:
+        link = await SerialLink.open(SerialEndpoint(path, 57600), **FAST)
+        speed = termios.tcgetattr(slave)[4]  # what the link set on the tty
+        uav, rng = Codec(1, 1), np.random.default_rng(2)
+        stream = ownship_frame(uav, 0.0) + b"junk" + measurement_frame(uav, 0.0, rng)
+        for i in range(len(stream)):  # a slow radio: one byte a write
+            os.write(master, stream[i : i + 1])
+        got: list[str] = []
+        while len(got) < 3:
+            data, address = await asyncio.wait_for(link.recv(), DEADLINE_S)
+            assert address == (path, 0)
+            decoded = Codec(0, 0).decode(data)
+            got += [f.name for f in decoded.frames] or ["junk"] * bool(decoded.rejected.junk_bytes)
+        assert link.send(heartbeat(Codec(1, 191)))
+        framer, back = StreamFramer(), []
+        reader = asyncio.StreamReader()
+        loop.add_reader(master, lambda: reader.feed_data(os.read(master, 4096)))
+        try:
+            while not back:
+                chunk = await asyncio.wait_for(reader.read(4096), DEADLINE_S)
+                back += [Codec(0, 0).decode(p).frames[0].name for p in framer.feed(chunk)]
+        finally:
+            loop.remove_reader(master)
+        os.close(master)  # the radio goes away: the link sees the drop, and counts it
+        master = -1
+        await until(lambda: link.counters.disconnects == 1, "the drop")
+        await link.aclose()
+        return vars(link.counters).copy(), got, back, speed
+    finally:
+        os.close(slave)
+        if master >= 0:
+            os.close(master)
+
+
+def test_serial_over_a_pseudo_terminal_frames_both_ways() -> None:
+    c, got, back, speed = asyncio.run(_serial_both_ways())
+    assert speed == termios.B57600
+    assert got == ["GLOBAL_POSITION_INT", "junk", "MAVTRACK_TARGET_MEASUREMENT"]
+    assert back == ["HEARTBEAT"]
+    assert c["connections"] == 1 and c["disconnects"] == 1 and c["datagrams_sent"] == 1
+
+
+def test_a_missing_serial_device_fails_at_open() -> None:
+    async def go() -> None:
+        await open_link("/nonexistent/ttyUSB9,57600")
+
+    with pytest.raises(FileNotFoundError):
+        asyncio.run(go())
+
+
+# -- udpbcast ---------------------------------------------------------------------------
+
+
+async def _broadcast() -> tuple[bool, Any, Any, Any]:
+    async with await UdpLink.open("udpin:0.0.0.0:0") as vehicle:
+        port = vehicle.local_address[1]
+        async with await UdpLink.open(f"udpbcast:127.255.255.255:{port}") as gcs:
+            if not gcs.send(heartbeat(Codec(1, 191))):
+                pytest.skip(f"the OS refused a broadcast send: {gcs.counters.errors}")
+            try:
+                _, addr = await asyncio.wait_for(vehicle.recv(), 2.0)
+            except TimeoutError:
+                pytest.skip("no broadcast delivery on the loopback here (127.255.255.255)")
+            vehicle.answer(addr)
+            assert vehicle.send(heartbeat(Codec(1, 1)))
+            _, reply_from = await asyncio.wait_for(gcs.recv(), DEADLINE_S)
+            moved = gcs.answer(reply_from)  # the first replier ends the broadcast
+            return moved, gcs.peer, reply_from, gcs.counters.peer_changes
+
+
+def test_udpbcast_sends_to_the_broadcast_address_then_answers_the_replier() -> None:
+    moved, peer, reply_from, peer_changes = asyncio.run(_broadcast())
+    assert moved and peer == reply_from and peer_changes == 0
