@@ -327,6 +327,10 @@ class TcpServerLink(StreamLink):
         address: Address = (str(peer[0]), 0) if peer else ("", 0)
         try:
             await self._serve_connection(reader, writer, address)
+        except asyncio.CancelledError:
+            # closed by us: end normally, since start_server's done-callback calls
+            # task.exception(), which raises (and logs a traceback) for a cancelled task
+            writer.close()
         finally:
             if task is not None:
                 self._client_tasks.discard(task)

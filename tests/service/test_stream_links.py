@@ -318,3 +318,18 @@ async def _broadcast() -> tuple[bool, Any, Any, Any]:
 def test_udpbcast_sends_to_the_broadcast_address_then_answers_the_replier() -> None:
     moved, peer, reply_from, peer_changes = asyncio.run(_broadcast())
     assert moved and peer == reply_from and peer_changes == 0
+
+
+def test_closing_tcpin_with_a_client_connected_logs_no_error(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    async def go() -> int:
+        link = await open_link("tcpin:127.0.0.1:0")
+        _, writer = await asyncio.open_connection("127.0.0.1", link.local_address[1])
+        await until(lambda: link.counters.connections == 1, "the client")
+        link.close()  # not awaited, as the station closes it; asyncio.run cancels the rest
+        writer.close()
+        return link.counters.connections
+
+    assert asyncio.run(go()) == 1
+    assert not [r for r in caplog.records if r.name == "asyncio" and r.levelname == "ERROR"]
