@@ -623,6 +623,15 @@ class InputsConfig(_Model):
     bound on the altimetry system error (200 ft, 61 m), taken as one sigma (conservative:
     non-RVSM aircraft are bound by no tighter figure). ``adsb_max_tslc_s`` is
     ``track.coast_after_s``: an older report could not keep a track from coasting anyway.
+
+    The pointing inputs (ATTITUDE, GIMBAL_DEVICE_ATTITUDE_STATUS with DISTANCE_SENSOR or
+    LANDING_TARGET; :mod:`mavtrack.service.pointing_inputs`): ``max_attitude_age_s`` is one
+    period of the 5 Hz GIMBAL_DEVICE_ATTITUDE_STATUS common.xml recommends. None of these
+    messages states its angle accuracy, and LANDING_TARGET no range accuracy either: the
+    defaults are the paper's sensor (Table 1: 10 m, 0.33 deg), the one this filter is
+    specified for; set your sensor's. A DISTANCE_SENSOR is not known to be on the gimbal unless
+    ``gimbal_rangefinder_id`` says so (ArduPilot's first rangefinder, id 0, usually looks down
+    for the altitude): None by default.
     """
 
     max_fix_age_s: float = Field(
@@ -645,6 +654,36 @@ class InputsConfig(_Model):
     )
     adsb_max_tslc_s: int = Field(
         default=3, ge=0, le=255, description="a report older than this (tslc): refused"
+    )
+    max_attitude_age_s: float = Field(
+        default=0.2, gt=0, le=10, description="an attitude sample stands for this long"
+    )
+    gimbal_component_id: int | None = Field(
+        default=None, ge=0, le=255, description="the gimbal ranges pair with; None: the one heard"
+    )
+    gimbal_device_id: int | None = Field(
+        default=None, ge=0, le=255, description="its gimbal_device_id; None: any"
+    )
+    max_gimbals_per_vehicle: int = Field(
+        default=8, ge=1, le=256, description="beyond, the least recently heard is dropped"
+    )
+    gimbal_rangefinder_id: int | None = Field(
+        default=None, ge=0, le=255, description="the DISTANCE_SENSOR id boresighted on the gimbal"
+    )
+    rangefinder_sigma_m: float = Field(
+        default=10.0, gt=0, le=MAX_DISTANCE_M, description="when its covariance is unknown"
+    )
+    gimbal_angle_sigma_rad: float = Field(
+        default=math.radians(0.33), gt=0, le=math.pi / 2, description="pointing, 1 sigma"
+    )
+    landing_target_camera: Literal["body", "gimbal"] = Field(
+        default="body", description="LANDING_TARGET's camera: fixed looking down, or on the gimbal"
+    )
+    landing_target_distance_sigma_m: float = Field(
+        default=10.0, gt=0, le=MAX_DISTANCE_M, description="LANDING_TARGET distance, 1 sigma"
+    )
+    landing_target_angle_sigma_rad: float = Field(
+        default=math.radians(0.33), gt=0, le=math.pi / 2, description="its angles, 1 sigma"
     )
 
     @model_validator(mode="after")

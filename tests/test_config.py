@@ -174,7 +174,17 @@ def test_tracker_toml_writes_out_every_default() -> None:
         return out
 
     text = (CONFIG_DIR / "tracker.toml").read_text()
-    missing = keys(TrackerConfig) - present(tomllib.loads(text)) - {"frame.origin"}
+    # a key whose default is None (unset) has no TOML value: it is shown commented out
+    commented: set[str] = set()
+    current = ""
+    for line in text.splitlines():
+        header = re.match(r"^\[(\w+)\]", line)
+        if header:
+            current = header.group(1)
+        unset = re.match(r"^# (\w+) = ", line)
+        if unset and current:
+            commented.add(f"{current}.{unset.group(1)}")
+    missing = keys(TrackerConfig) - present(tomllib.loads(text)) - commented - {"frame.origin"}
     assert not missing, f"config/tracker.toml does not show {sorted(missing)}"
 
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from mavtrack.attitude import Vec3, rotate
 from mavtrack.config import TrackerConfig, ValidationConfig
 from mavtrack.filter.measurement import Measurement, range_bearing_elevation, relative_position
 from mavtrack.filter.models import measurement_noise
@@ -40,6 +41,19 @@ from .binding import Address, SourceBinding
 from .counters import Event, SourceTable
 from .decision import FrameDecision
 from .estimates import Estimate, adsb_message, estimate_message, locate
+from .pointing import BORESIGHT, Pointing
+from .pointing_inputs import (
+    ATTITUDE,
+    DISTANCE_SENSOR,
+    GIMBAL,
+    LANDING_TARGET,
+    POINTING_INPUTS,
+    attitude_quat,
+    gimbal_sample,
+    landing_target,
+    rangefinder_range,
+)
+from .sightings import geo_fix_position, line_of_sight_position
 from .standard_inputs import (
     ADSB,
     RESERVED_TARGET_ID_BASE,
@@ -49,7 +63,7 @@ from .standard_inputs import (
     camera_fix,
     wire_target_id,
 )
-from .track_table import TrackKey, TrackTable
+from .track_table import InputKey, TrackKey, TrackTable
 
 OWNSHIP = "GLOBAL_POSITION_INT"
 
@@ -60,6 +74,7 @@ class Vehicle:
 
     timeline: OwnshipTimeline
     tracks: TrackTable
+    pointing: Pointing
     last_heard_s: float | None = None  # the receiver's clock (None: no clock)
     newest_fix_heard_s: float | None = None  # when the newest ownship fix came, same clock
 
@@ -146,18 +161,18 @@ class TrackerPipeline:
             src.rejected[refused] += 1
             return FrameDecision(rejection=refused)
         name = frame.name
-        if name == OWNSHIP and key[1] != self.cfg.ownship.component_id:
-            src.ignored["ownship_other_component"] += 1  # a gimbal's, a companion's: not ours
-            return FrameDecision(ignored="ownship_other_component")
-        if name not in (OWNSHIP, TARGET_MEASUREMENT, *STANDARD_INPUTS):
-            src.ignored[name] += 1
-            return FrameDecision(ignored=name)
+        ignored = self._ignored(key, name, frame.message)
+        if ignored is not None:
+            src.ignored[ignored] += 1
+            return FrameDecision(ignored=ignored)
         events: list[Event] = []  # this frame's, returned with its decision
         try:
             if name == OWNSHIP:
                 reason, estimates = self._ownship(key, frame.message, now_s, events)
             elif name == TARGET_MEASUREMENT:
                 reason, estimates = self._measurement(key, frame.message, now_s, events)
+            elif name in POINTING_INPUTS:
+                reason, estimates = self._pointing(key, name, frame.message, now_s, events)
             else:
                 reason, estimates = self._standard(key, name, frame.message, now_s, events)
         except Exception as exc:  # a bug must not take the service down: counted, reported
@@ -186,6 +201,23 @@ class TrackerPipeline:
             events=tuple(events),
         )
 
+    def _ignored(self, key: tuple[int, int], name: str, m: Message) -> str | None:
+        """What a frame is, when it is nothing the tracker uses (counted as ignored)."""
+        if name in (OWNSHIP, ATTITUDE) and key[1] != self.cfg.ownship.component_id:
+            # a gimbal's, a companion's: not the vehicle's own
+            return "ownship_other_component" if name == OWNSHIP else "attitude_other_component"
+        inputs = self.cfg.inputs
+        if name == DISTANCE_SENSOR and int(m.id) != inputs.gimbal_rangefinder_id:
+            return "distance_sensor_not_on_gimbal"  # a fixed rangefinder: it ranges the ground
+        if name == GIMBAL and (
+            inputs.gimbal_component_id not in (None, key[1])
+            or inputs.gimbal_device_id not in (None, int(m.gimbal_device_id))
+        ):
+            return "gimbal_not_configured"  # another gimbal than the one named
+        if name not in (OWNSHIP, TARGET_MEASUREMENT, *STANDARD_INPUTS, *POINTING_INPUTS):
+            return name
+        return None
+
     # -- vehicles ----------------------------------------------------------------------------
 
     def _vehicle(
@@ -206,7 +238,9 @@ class TrackerPipeline:
         own = self.cfg.ownship
         history = OwnshipHistory(own.max_fixes, own.max_gap_s, own.max_extrapolation_s)
         tracks = TrackTable(self.cfg.track.max_tracks_per_vehicle)
-        v = self.vehicles[system_id] = Vehicle(OwnshipTimeline(history, self.limits), tracks)
+        pointing = Pointing(self.cfg.inputs, self.cfg.validation.restart_jump_s)
+        timeline = OwnshipTimeline(history, self.limits)
+        v = self.vehicles[system_id] = Vehicle(timeline, tracks, pointing)
         v.last_heard_s = now_s
         return v
 
@@ -330,50 +364,166 @@ class TrackerPipeline:
         events: list[Event],
     ) -> tuple[str | None, list[Estimate]]:
         """A standard input (CAMERA_TRACKING_GEO_STATUS, ADSB_VEHICLE): a geolocated fix
-        minus the observer, through the position measurement model.
-
-        Time base: neither message carries a time, so the fix is placed on the vehicle's
-        clock (that of its GLOBAL_POSITION_INT, which the tracks run on) at its newest
-        ownship fix plus the receiver's time since that fix arrived (``now_s``; none in a
-        recording without receive times: the newest fix's time), less the fix's own age
-        (ADS-B's tslc). The vehicle sends both as it measures, over the same link, so the
-        link's delay cancels. The newest fix heard more than ``inputs.max_fix_age_s`` ago
-        leaves the vehicle's clock unknown: refused (``ownship_fix_stale``).
-        """
+        minus the observer, through the position measurement model, at the time
+        :meth:`_input_time` gives it (neither message carries a time; ADS-B's tslc is its
+        fix's age)."""
         fix: GeoFix | str = (
             adsb_fix(m, key, self.cfg) if name == ADSB else camera_fix(m, key[1], self.cfg)
         )
         if isinstance(fix, str):
             return fix, []
         v = self._vehicle(key[0], create=False, now_s=now_s, events=events)
+        time_s = self._input_time(v, None, fix.age_s, now_s)
+        if isinstance(time_s, str):
+            return time_s, []
+        assert v is not None and self.frame is not None
+        own = v.ownship.at(time_s)
+        if isinstance(own, OwnshipRefusal):
+            return own.value, []
+        z, r = geo_fix_position(self.frame, fix, own.position_enu_m)
+        return self._position(key, v, fix.key, time_s, own.position_enu_m, z, r, events)
+
+    def _pointing(
+        self,
+        key: tuple[int, int],
+        name: str,
+        m: Message,
+        now_s: float | None,
+        events: list[Event],
+    ) -> tuple[str | None, list[Estimate]]:
+        """ATTITUDE and a gimbal's attitude are kept (:class:`.pointing.Pointing`); a range
+        (DISTANCE_SENSOR on the gimbal, LANDING_TARGET) is turned by the attitude of its time
+        into a relative position. Times: ATTITUDE's, and a gimbal's or a rangefinder's sent by
+        the autopilot (the ownship component), are on the vehicle's clock as sent; any other
+        sender's clock is its own, so those, and LANDING_TARGET always (as ArduPilot takes it:
+        its time_usec is often a companion computer's), are placed by :meth:`_input_time`."""
+        v = self._vehicle(key[0], create=False, now_s=now_s, events=events)
+        own_clock = key[1] == self.cfg.ownship.component_id
+        inputs = self.cfg.inputs
+        if name == ATTITUDE:
+            q = attitude_quat(m)
+            if isinstance(q, str):
+                return q, []
+            time_s = self._input_time(v, m.time_boot_ms * 1e-3, 0.0, now_s)
+            if isinstance(time_s, str):
+                return time_s, []
+            assert v is not None
+            return v.pointing.add_body(time_s, q), []
+        if name == GIMBAL:
+            sample = gimbal_sample(m, key[1])
+            if isinstance(sample, str):
+                return sample, []
+            sent_s = m.time_boot_ms * 1e-3 if own_clock else None
+            time_s = self._input_time(v, sent_s, 0.0, now_s)
+            if isinstance(time_s, str):
+                return time_s, []
+            assert v is not None
+            return v.pointing.add_gimbal(time_s, sample), []
+        if name == DISTANCE_SENSOR:
+            rng = rangefinder_range(m, inputs)
+            assert rng is not None  # any other rangefinder is ignored before
+            if isinstance(rng, str):
+                return rng, []
+            sent_s = m.time_boot_ms * 1e-3 if own_clock else None
+            time_s = self._input_time(v, sent_s, 0.0, now_s)
+            if isinstance(time_s, str):
+                return time_s, []
+            assert v is not None
+            paired = v.pointing.gimbal_at(time_s)
+            if isinstance(paired, str):
+                return paired, []
+            (comp, dev), q = paired
+            direction = rotate(q, BORESIGHT)
+            track_key = InputKey("gimbal", (comp << 8) | dev)
+            sight = (direction, rng.value_m, rng.sigma_m, inputs.gimbal_angle_sigma_rad)
+            return self._sighting(key, v, track_key, time_s, *sight, events)
+        assert name == LANDING_TARGET
+        target = landing_target(m, key[1], inputs)
+        if isinstance(target, str):
+            return target, []
+        time_s = self._input_time(v, None, 0.0, now_s)
+        if isinstance(time_s, str):
+            return time_s, []
+        assert v is not None
+        los = v.pointing.line_of_sight(target, time_s)
+        if isinstance(los, str):
+            return los, []
+        direction, gimbal_sigma = los
+        sigma = math.hypot(target.angle_sigma_rad, gimbal_sigma)
+        rng = target.range
+        sight = (direction, rng.value_m, rng.sigma_m, sigma)
+        return self._sighting(key, v, target.key, time_s, *sight, events)
+
+    def _input_time(
+        self, v: Vehicle | None, sent_s: float | None, age_s: float, now_s: float | None
+    ) -> float | str:
+        """When an input held, on the vehicle's clock (that of its GLOBAL_POSITION_INT, which
+        the tracks run on), or why that cannot be said.
+
+        ``sent_s``: the time it carries, when on that clock (checked not ahead of the newest
+        fix by more than ``validation.max_future_s``). Otherwise the newest ownship fix plus
+        the receiver's time since that fix arrived (``now_s``; none in a recording without
+        receive times: the newest fix's time), less the input's own ``age_s``: the vehicle
+        sends both as it measures, over the same link, so the link's delay cancels. The
+        newest fix heard more than ``inputs.max_fix_age_s`` ago leaves the vehicle's clock
+        unknown: ``ownship_fix_stale``.
+        """
         newest = v.ownship.last_time_s if v is not None else None
         if v is None or self.frame is None or newest is None:
-            return OwnshipRefusal.NO_FIX.value, []
+            return OwnshipRefusal.NO_FIX.value
+        if sent_s is not None:
+            if sent_s > newest + self.cfg.validation.max_future_s:
+                return "time_in_future"
+            return sent_s
         since_fix_s = 0.0
         if now_s is not None and v.newest_fix_heard_s is not None:
             since_fix_s = max(0.0, now_s - v.newest_fix_heard_s)
         if since_fix_s > self.cfg.inputs.max_fix_age_s:
-            return "ownship_fix_stale", []
-        time_s = newest + since_fix_s - fix.age_s
+            return "ownship_fix_stale"
+        return newest + since_fix_s - age_s
+
+    def _sighting(
+        self,
+        key: tuple[int, int],
+        v: Vehicle,
+        track_key: TrackKey,
+        time_s: float,
+        direction_ned: Vec3,
+        range_m: float,
+        range_sigma_m: float,
+        angle_sigma_rad: float,
+        events: list[Event],
+    ) -> tuple[str | None, list[Estimate]]:
+        """A range along a line of sight (NED, the observer's) into its track."""
+        assert self.frame is not None
         own = v.ownship.at(time_s)
         if isinstance(own, OwnshipRefusal):
             return own.value, []
-        frame = self.frame
-        target_enu_m = frame.to_enu(fix.lat_deg, fix.lon_deg, fix.alt_m)
-        z = target_enu_m - own.position_enu_m
+        z, r = line_of_sight_position(
+            self.frame, own.position_enu_m, direction_ned, range_m, range_sigma_m, angle_sigma_rad
+        )
+        return self._position(key, v, track_key, time_s, own.position_enu_m, z, r, events)
+
+    def _position(
+        self,
+        key: tuple[int, int],
+        v: Vehicle,
+        track_key: TrackKey,
+        time_s: float,
+        observer_enu_m: np.ndarray,
+        z: np.ndarray,
+        r: np.ndarray,
+        events: list[Event],
+    ) -> tuple[str | None, list[Estimate]]:
+        """A relative position (tracker ENU) with its covariance into its track."""
         if not float(np.linalg.norm(z)) <= self.cfg.validation.max_range_m:
             return "range_beyond_limit", []
+        time_usec = round(time_s * 1e6)
 
         def measure() -> Measurement:
-            # R = C^T diag(sh^2, sh^2, sv^2) C: the accuracy is the target's local level's,
-            # C turns the tracker's ENU into it (a tilt of 0.1 deg per 11 km from the origin)
-            c = frame.rotation_to_local(fix.lat_deg, fix.lon_deg)
-            sh2, sv2 = fix.horizontal_sigma_m**2, fix.vertical_sigma_m**2
-            r = c.T @ np.diag([sh2, sh2, sv2]) @ c
-            return relative_position(z, 0.5 * (r + r.T))
+            return relative_position(z, r)
 
-        time_usec = round(time_s * 1e6)
-        return self._fuse(key, v, fix.key, time_s, time_usec, own.position_enu_m, measure, events)
+        return self._fuse(key, v, track_key, time_s, time_usec, observer_enu_m, measure, events)
 
     def _fuse(
         self,

@@ -29,7 +29,9 @@ Track keys are :class:`~mavtrack.service.track_table.InputKey`, a key space apar
 project message's target ids. On the wire (MAVTRACK_TRACK_ESTIMATE.target_id, a uint32) each
 gets an id in a block the project message may not use (:data:`RESERVED_TARGET_ID_BASE` and
 above, refused there as ``target_id_reserved``): ADS-B tracks ``0xFE000000 | ICAO``, camera
-tracks ``0xFF000000 | component << 8 | camera_device_id``.
+tracks ``0xFF000000 | component << 8 | camera_device_id``; the pointing inputs'
+(:mod:`.pointing_inputs`) ``0xFF010000 | component << 8 | gimbal_device_id`` for a gimbal with
+its rangefinder, ``0xFF020000 | component << 8 | target_num`` for LANDING_TARGET.
 """
 
 from __future__ import annotations
@@ -62,6 +64,12 @@ STANDARD_INPUTS: Final = (CAMERA, ADSB)
 RESERVED_TARGET_ID_BASE: Final = 0xFE000000  # MAVTRACK_TARGET_MEASUREMENT ids stay below
 _ADSB_WIRE_BASE: Final = 0xFE000000  # | a 24-bit ICAO address
 _CAMERA_WIRE_BASE: Final = 0xFF000000  # | component << 8 | camera_device_id
+_WIRE_BASES: Final = {
+    "adsb": _ADSB_WIRE_BASE,
+    "camera": _CAMERA_WIRE_BASE,
+    "gimbal": 0xFF010000,  # | component << 8 | gimbal_device_id (a range on its boresight)
+    "landing_target": 0xFF020000,  # | component << 8 | target_num
+}
 _MAX_ICAO: Final = 0xFFFFFF  # ICAO addresses are 24 bits
 # the middle of tslc's truncated second, and the spread of a uniform second about it
 _TSLC_MIDDLE_S: Final = 0.5
@@ -89,9 +97,7 @@ def wire_target_id(key: TrackKey) -> int:
     """The MAVTRACK_TRACK_ESTIMATE target id of a track (and of its ADSB_VEHICLE twin)."""
     if isinstance(key, int):
         return key
-    if key.kind == "adsb":
-        return _ADSB_WIRE_BASE | key.ident
-    return _CAMERA_WIRE_BASE | key.ident
+    return _WIRE_BASES[key.kind] | key.ident
 
 
 def camera_fix(m: Message, component_id: int, cfg: TrackerConfig) -> GeoFix | str:
