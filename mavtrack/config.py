@@ -704,7 +704,9 @@ class TrackLifeConfig(_Model):
     """When a track stops being trusted (on the sender's clock, not the wall clock), and how
     many there may be. ``max_tracks_per_vehicle`` x ``service.max_vehicles`` (4,096) is about
     what the service sustains at 1 Hz each (3,262 measurements/s measured by ``mavtrack
-    bench``): more tracks than that could not all be served live anyway."""
+    bench``): more tracks than that could not all be served live anyway. The bound holds per
+    key space (the project's target ids, and each standard input's: ADS-B, camera, gimbal,
+    LANDING_TARGET), so that a flood in one (spoofed ADS-B) evicts only its own tracks."""
 
     coast_after_s: float = Field(
         default=3.0, gt=0, le=86_400, description="no fused measurement: coasting"

@@ -63,7 +63,7 @@ from .standard_inputs import (
     camera_fix,
     wire_target_id,
 )
-from .track_table import InputKey, TrackKey, TrackTable
+from .track_table import InputKey, TrackKey, TrackTables
 
 OWNSHIP = "GLOBAL_POSITION_INT"
 
@@ -73,7 +73,7 @@ class Vehicle:
     """One UAV (system id): its ownship timeline and the targets it reports."""
 
     timeline: OwnshipTimeline
-    tracks: TrackTable
+    tracks: TrackTables
     pointing: Pointing
     last_heard_s: float | None = None  # the receiver's clock (None: no clock)
     newest_fix_heard_s: float | None = None  # when the newest ownship fix came, same clock
@@ -237,7 +237,7 @@ class TrackerPipeline:
             return None
         own = self.cfg.ownship
         history = OwnshipHistory(own.max_fixes, own.max_gap_s, own.max_extrapolation_s)
-        tracks = TrackTable(self.cfg.track.max_tracks_per_vehicle)
+        tracks = TrackTables(self.cfg.track.max_tracks_per_vehicle)
         pointing = Pointing(self.cfg.inputs, self.cfg.validation.restart_jump_s)
         timeline = OwnshipTimeline(history, self.limits)
         v = self.vehicles[system_id] = Vehicle(timeline, tracks, pointing)

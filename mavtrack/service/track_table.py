@@ -143,3 +143,75 @@ class TrackTable:
 def _last_time(track: Track, now_s: float) -> float:
     last = track.last_time_s
     return now_s if last is None else last
+
+
+class TrackTables:
+    """One vehicle's tracks, a :class:`TrackTable` per key space: the project's target ids,
+    and each standard input's (``InputKey.kind``), each bounded by ``max_tracks`` alone.
+
+    A flood in one key space (spoofed ADS-B addresses cost a software radio and no more)
+    evicts only tracks of its own space: it cannot push out the tracks of the vehicle's own
+    sensor, nor those of another input.
+    """
+
+    def __init__(self, max_tracks: int) -> None:
+        if max_tracks < 1:
+            raise ValueError(f"max_tracks must be >= 1, got {max_tracks}")
+        self.max_tracks = max_tracks
+        self._tables: dict[str, TrackTable] = {}
+
+    @staticmethod
+    def _space(target_id: TrackKey) -> str:
+        return "" if isinstance(target_id, int) else target_id.kind
+
+    def _table(self, target_id: TrackKey) -> TrackTable | None:
+        return self._tables.get(self._space(target_id))
+
+    def __len__(self) -> int:
+        return sum(len(t) for t in self._tables.values())
+
+    def __contains__(self, target_id: object) -> bool:
+        return isinstance(target_id, int | InputKey) and target_id in (
+            self._table(target_id) or ()
+        )
+
+    def __iter__(self) -> Iterator[TrackKey]:
+        return iter(self.ids())
+
+    def ids(self) -> list[TrackKey]:
+        return sorted((k for t in self._tables.values() for k in t.ids()), key=_order)
+
+    def get(self, target_id: TrackKey) -> Track | None:
+        table = self._table(target_id)
+        return None if table is None else table.get(target_id)
+
+    def add(self, target_id: TrackKey, track: Track) -> tuple[TrackKey, Track] | None:
+        """As :meth:`TrackTable.add`, within the new track's key space."""
+        space = self._space(target_id)
+        table = self._tables.get(space)
+        if table is None:
+            table = self._tables[space] = TrackTable(self.max_tracks)
+        return table.add(target_id, track)
+
+    def measured(self, target_id: TrackKey) -> None:
+        table = self._table(target_id)
+        if table is not None:
+            table.measured(target_id)
+
+    def remove(self, target_id: TrackKey) -> None:
+        table = self._table(target_id)
+        if table is not None:
+            table.remove(target_id)
+
+    def clear(self) -> list[TrackKey]:
+        ids = self.ids()
+        self._tables.clear()
+        return ids
+
+    def age(self, now_s: float, coast_after_s: float, lost_after_s: float) -> list[Aged]:
+        """Each key space's :meth:`TrackTable.age`, the project's first."""
+        return [
+            aged
+            for space in sorted(self._tables)
+            for aged in self._tables[space].age(now_s, coast_after_s, lost_after_s)
+        ]

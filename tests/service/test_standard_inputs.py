@@ -253,6 +253,43 @@ def test_two_cameras_and_the_project_message_keep_tracks_apart() -> None:
     assert ids == {100 << 8, 0xFF006400, 0xFF006500}
 
 
+def test_a_flood_of_spoofed_icao_addresses_evicts_only_adsb_tracks() -> None:
+    """Spoofed ADS-B (a software radio suffices) sending 200 new addresses a second, each
+    twice so each becomes a track: the ADS-B key space churns at its bound, the vehicle's
+    own sensor's tracks (and the camera's) are never evicted and keep their estimates."""
+    from mavtrack.config import TrackLifeConfig
+
+    p = TrackerPipeline(TrackerConfig(track=TrackLifeConfig(max_tracks_per_vehicle=16)))
+    own_estimates = 0
+    evicted: list[int] = []
+    for k in range(10 * 5 + 1):
+        t = k / 5
+        for f in frames(ownship_frame(UAV, t)):
+            p.handle(f, None, t)
+        if k % 5:
+            continue
+        for icao in range(200 * k, 200 * k + 200):
+            for _ in range(2):
+                msg = adsb_msg(t, 0x100000 + icao, np.array([icao % 97, 0.0, 0.0]))
+                (f,) = frames(UAV.encode(msg))
+                events = p.handle(f, None, t).events
+                evicted += [e.target_id for e in events if e.kind == "track_evicted"]
+        for target_id in (1, 2):
+            for f in frames(measurement_frame(UAV, t, None, target_id=target_id)):
+                d = p.handle(f, None, t)
+                assert d.fused, d.rejection
+                own_estimates += len(d.estimates)
+        assert send(p, CAMERA, camera_msg(t), t)[0].fused
+    tracks = p.vehicles[1].tracks
+    assert 1 in tracks and 2 in tracks and InputKey("camera", 100 << 8) in tracks
+    assert sum(isinstance(k, InputKey) and k.kind == "adsb" for k in tracks) == 16
+    assert len(tracks) == 16 + 3
+    assert own_estimates == 2 * 11
+    # thousands evicted (and a second's worth lost by age), every one of them ADS-B
+    assert p.lifecycle["tracks_evicted"] > 10 * 190
+    assert evicted and all(0xFE000000 <= i < 0xFF000000 for i in evicted)
+
+
 def test_the_project_message_may_not_use_the_standard_inputs_wire_ids() -> None:
     p = TrackerPipeline(TrackerConfig())
     for f in frames(ownship_frame(UAV, 0.0)):
