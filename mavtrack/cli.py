@@ -333,12 +333,19 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="fly the observer along this recording's GLOBAL_POSITION_INT track (any tlog)",
     )
+    from sim.sensor_messages import SENSOR_MESSAGES  # the CLI is a composition root
+
     si.add_argument(
         "--sensor-messages",
-        choices=("mavtrack", "camera_tracking_geo"),
+        choices=SENSOR_MESSAGES,
         default="mavtrack",
-        help="send the target readings as MAVTRACK_TARGET_MEASUREMENT (default) or as a "
-        "geolocating camera's CAMERA_TRACKING_GEO_STATUS",
+        help="send the target readings as MAVTRACK_TARGET_MEASUREMENT (mavtrack, default), a "
+        "geolocating camera's CAMERA_TRACKING_GEO_STATUS (camera_tracking_geo), ADSB_VEHICLE "
+        "reports (adsb), ATTITUDE + LANDING_TARGET with the body-frame position "
+        "(landing_target), ATTITUDE + GIMBAL_DEVICE_ATTITUDE_STATUS + LANDING_TARGET angles off "
+        "a tracking gimbal's camera (gimbal_landing_target), or ATTITUDE + "
+        "GIMBAL_DEVICE_ATTITUDE_STATUS + DISTANCE_SENSOR, a rangefinder on the gimbal, at most "
+        "650 m (gimbal_distance_sensor)",
     )
     _add_signing(si)
     _add_set(si)

@@ -5,7 +5,11 @@ messages; :mod:`sim.uav` sends them (the process behind ``mavtrack sim``).
 
 Clock. Every message carries sim time ``t`` (s since the sim's boot; ``t = 0`` is the start of
 the scenario): GLOBAL_POSITION_INT ``time_boot_ms = round(t * 1e3)``, GPS_RAW_INT and
-MAVTRACK_TARGET_MEASUREMENT ``time_usec = round(t * 1e6)``, all on that one boot clock.
+MAVTRACK_TARGET_MEASUREMENT ``time_usec = round(t * 1e6)``, all on that one boot clock. The
+standard forms of the readings (``sensor_messages``) keep it: ATTITUDE,
+GIMBAL_DEVICE_ATTITUDE_STATUS and DISTANCE_SENSOR ``time_boot_ms``, LANDING_TARGET ``time_usec``
+(:mod:`sim.pointing_messages`); ADSB_VEHICLE has no time field and goes out 0.5 s after the time
+of the position it carries (:mod:`sim.sensor_messages`).
 
 Frames. The scenario lives in its ENU frame, the tangent plane at ``cfg.origin`` (the observer's
 geodetic position at ``t = 0``). What goes on the wire is in the observer's own local level
@@ -17,7 +21,9 @@ frame at each instant, as a real UAV would report it:
   observer's lat/lon, sent north-east-down in cm/s;
 - measurement: the target's scenario-ENU position -> ECEF -> ENU about the observer's geodetic
   position, then range, bearing (clockwise from the observer's true north, in (-pi, pi]) and
-  elevation (above the observer's local horizontal) with the sensor's Gaussian noise added.
+  elevation (above the observer's local horizontal) with the sensor's Gaussian noise added;
+- attitude (the pointing forms): level, yaw the course over ground of the observer's
+  velocity in its local ENU (the sim flies no wind).
 
 Twelve kilometres east of the origin these differ from the naive scenario-ENU numbers by
 about a tenth of a degree (meridian convergence and the tilt of the vertical), more than the
@@ -71,6 +77,7 @@ from mavtrack.mavlink import (
 )
 
 from .ownship_tlog import DEFAULT_MAX_GAP_S, OwnshipRecording
+from .pointing_messages import pointing_events
 from .scenario import (
     maneuver_intervals_s,
     measurement_times_s,
@@ -80,7 +87,7 @@ from .scenario import (
     truth,
 )
 from .sensor import noisy_measurements
-from .sensor_messages import SENSOR_MESSAGES, camera_tracking_geo_events
+from .sensor_messages import SENSOR_MESSAGES, adsb_events, camera_tracking_geo_events
 from .truth import Array, Trajectory, fly
 from .truth_csv import TruthRecord
 
@@ -91,12 +98,19 @@ GPS_RAW_INT: Final = "GPS_RAW_INT"
 HEARTBEAT: Final = "HEARTBEAT"
 
 # Order of messages that share one sim time: the ownship fix is known before the measurement
-# taken at its instant, so a receiver never has to extrapolate to it.
+# taken at its instant, so a receiver never has to extrapolate to it; the vehicle's and the
+# gimbal's attitude before the angles or range measured in their frames.
 _ORDER: Final = {
     GLOBAL_POSITION_INT: 0,
     GPS_RAW_INT: 1,
-    TARGET_MEASUREMENT: 2,
-    "CAMERA_TRACKING_GEO_STATUS": 2,  # a reading as a standard message (sim.sensor_messages)
+    "ATTITUDE": 2,  # sim.pointing_messages
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": 3,
+    TARGET_MEASUREMENT: 4,
+    # a reading as a standard message (sim.sensor_messages, sim.pointing_messages)
+    "CAMERA_TRACKING_GEO_STATUS": 4,
+    "ADSB_VEHICLE": 4,
+    "LANDING_TARGET": 4,
+    "DISTANCE_SENSOR": 4,
 }
 
 _UNKNOWN_UINT16: Final = 65535  # MAVLink's "unknown" for hdg, cog and vel
@@ -116,13 +130,17 @@ class UavPlan:
     """What the simulated UAV will send, and the truth it is made from.
 
     ``events`` are (sim time s, message), sorted by time; at one time GLOBAL_POSITION_INT,
-    then GPS_RAW_INT, then MAVTRACK_TARGET_MEASUREMENT. ``truth`` holds the scenario-ENU truth
-    at the measurement times (what ``write_truth_csv`` writes). HEARTBEATs are not planned:
-    they are sent at 1 Hz of wall time by :func:`run_uav`.
+    then GPS_RAW_INT, then ATTITUDE, then GIMBAL_DEVICE_ATTITUDE_STATUS, then the reading
+    (MAVTRACK_TARGET_MEASUREMENT or its standard form). ``truth`` holds the scenario-ENU truth
+    at the measurement times (what ``write_truth_csv`` writes). ``readings`` are the noisy
+    readings (T, 3) at those times, [range m, bearing rad, elevation rad] in the observer's
+    local ENU: what every ``sensor_messages`` form carries. HEARTBEATs are not planned: they
+    are sent at 1 Hz of wall time by :func:`run_uav`.
     """
 
     truth: TruthRecord
     events: list[tuple[float, Message]]
+    readings: Array
 
     @property
     def duration_s(self) -> float:
@@ -154,8 +172,11 @@ def plan(
     scenario puts it relative to the observer at t = 0, and the fixes sent are the recording
     interpolated to the ownship rate. The scenario must fit in the recording, and no gap in it
     longer than ``max_ownship_gap_s`` may fall within the scenario's duration.
-    ``sensor_messages`` is how the readings are sent (:mod:`sim.sensor_messages`): the
-    project's MAVTRACK_TARGET_MEASUREMENT, or ``camera_tracking_geo``.
+    ``sensor_messages`` is how the readings are sent, one of ``SENSOR_MESSAGES``: the
+    project's MAVTRACK_TARGET_MEASUREMENT (``mavtrack``), ``camera_tracking_geo`` or ``adsb``
+    (:mod:`sim.sensor_messages`), ``landing_target``, ``gimbal_landing_target`` or
+    ``gimbal_distance_sensor`` (:mod:`sim.pointing_messages`; the last refuses a reading
+    DISTANCE_SENSOR cannot carry).
     """
     if sensor_messages not in SENSOR_MESSAGES:
         raise ValueError(
@@ -198,16 +219,21 @@ def plan(
     if ownship is not None:
         # the grid's last time may pass the recording's end; the fix before covers the end
         fix_times = fix_times[fix_times <= ownship.span_s]
-    readings = (
-        _measurement_events(cfg, meas_times, z, target_id)
-        if sensor_messages == "mavtrack"
-        else camera_tracking_geo_events(
-            cfg, meas_times, observer.position_enu_m, z, sensor_noise(cfg).sigmas()
-        )
-    )
+    if sensor_messages == "mavtrack":
+        readings = _measurement_events(cfg, meas_times, z, target_id)
+    elif sensor_messages == "camera_tracking_geo":
+        sigmas = sensor_noise(cfg).sigmas()
+        readings = camera_tracking_geo_events(cfg, meas_times, observer.position_enu_m, z, sigmas)
+    elif sensor_messages == "adsb":
+        target_vel = _local_velocity(cfg, tr.target.position_enu_m, tr.target.velocity_enu_mps)
+        readings = adsb_events(cfg, meas_times, observer.position_enu_m, z, target_vel)
+    else:
+        own_vel = _local_velocity(cfg, observer.position_enu_m, observer.velocity_enu_mps)
+        yaw = np.arctan2(own_vel[:, 0], own_vel[:, 1])  # course over ground: no wind, no slip
+        readings = pointing_events(sensor_messages, meas_times, z, yaw)
     events = [*_ownship_events(cfg, observer_path(fix_times)), *readings]
     events.sort(key=lambda e: (e[0], _ORDER[str(e[1].get_type())]))  # stable
-    return UavPlan(record, events)
+    return UavPlan(record, events, z)
 
 
 def _ownship_times_s(duration_s: float, rate_hz: float, meas_times_s: Array) -> Array:
@@ -246,6 +272,19 @@ def _relative_in_observer_frame(
     return ecef_to_enu(target_ecef, obs.lat_deg, obs.lon_deg, obs.alt_m)
 
 
+def _local_velocity(cfg: ScenarioConfig, position_enu_m: Array, velocity_enu_mps: Array) -> Array:
+    """Scenario-ENU velocities (T, 3) in the local ENU at each position (T, 3).
+
+    v_local = R(p) R(origin)^T v: scenario ENU -> ECEF -> the ENU at p's lat/lon. Row vectors:
+    (R0^T v)^T = v^T R0.
+    """
+    o = cfg.origin
+    geo = enu_to_geodetic(position_enu_m, o.latitude_deg, o.longitude_deg, o.altitude_m)
+    vel_ecef = velocity_enu_mps @ enu_rotation(o.latitude_deg, o.longitude_deg)
+    local: Array = np.einsum("tij,tj->ti", enu_rotation(geo.lat_deg, geo.lon_deg), vel_ecef)
+    return local
+
+
 def _course_cdeg(east: Array, north: Array) -> Array:
     """Course over ground in cdeg, 0..35999; UINT16_MAX where the ground speed is zero."""
     course = np.round(np.degrees(np.arctan2(east, north)) % 360.0 * 100.0).astype(np.int64)
@@ -257,10 +296,7 @@ def _ownship_events(cfg: ScenarioConfig, own: Trajectory) -> list[tuple[float, M
     o = cfg.origin
     times_s = own.times_s
     geo = enu_to_geodetic(own.position_enu_m, o.latitude_deg, o.longitude_deg, o.altitude_m)
-    # v_local = R(observer) R(origin)^T v_scenario: scenario ENU -> ECEF -> observer's ENU.
-    # Row vectors: (R0^T v)^T = v^T R0.
-    vel_ecef = own.velocity_enu_mps @ enu_rotation(o.latitude_deg, o.longitude_deg)
-    vel_local = np.einsum("tij,tj->ti", enu_rotation(geo.lat_deg, geo.lon_deg), vel_ecef)
+    vel_local = _local_velocity(cfg, own.position_enu_m, own.velocity_enu_mps)
     east, north, up = vel_local[:, 0], vel_local[:, 1], vel_local[:, 2]
     if vel_local.size and np.abs(vel_local).max() * 100.0 > _INT16_MAX:
         raise ValueError(
