@@ -53,7 +53,7 @@ from .pointing_inputs import (
     landing_target,
     rangefinder_range,
 )
-from .sightings import geo_fix_position, line_of_sight_position
+from .sightings import geo_fix_position, line_of_sight_measurement
 from .standard_inputs import (
     ADSB,
     RESERVED_TARGET_ID_BASE,
@@ -499,10 +499,16 @@ class TrackerPipeline:
         own = v.ownship.at(time_s)
         if isinstance(own, OwnshipRefusal):
             return own.value, []
-        z, r = line_of_sight_position(
+        if not range_m <= self.cfg.validation.max_range_m:
+            return "range_beyond_limit", []
+        measurement = line_of_sight_measurement(
             self.frame, own.position_enu_m, direction_ned, range_m, range_sigma_m, angle_sigma_rad
         )
-        return self._position(key, v, track_key, time_s, own.position_enu_m, z, r, events)
+        time_usec = round(time_s * 1e6)
+        observer = own.position_enu_m
+        return self._fuse(
+            key, v, track_key, time_s, time_usec, observer, lambda: measurement, events
+        )
 
     def _position(
         self,

@@ -1,30 +1,30 @@
-"""What a standard input measures, as a relative position in the tracker's ENU with its
-covariance: the value the position measurement model
-(:func:`mavtrack.filter.measurement.relative_position`) takes. Pure: frames and values in,
-arrays out.
+"""What a standard input measures, as a measurement the estimators take. Pure: frames and
+values in, arrays out.
 
 - A geolocated fix (:class:`~.standard_inputs.GeoFix`): the target's position minus the
   observer's; its accuracy is its own local level's (horizontal per axis, vertical).
-- A line of sight with a range (:mod:`.pointing`): ``r u`` about the observer, the range's
-  error along ``u`` and the pointing's across it, the same in every direction about the line
-  of sight (``R = sr^2 u u^T + r^2 sa^2 (I - u u^T)``). Unlike range/bearing/elevation this
-  has no singularity looking straight down, where a downward camera and a gimbal over its
-  target look; about the horizon, where the paper's sensor looks, it is the paper's
-  covariance with equal bearing and elevation sigmas (to first order).
+- A line of sight with a range (:mod:`.pointing`): the paper's range/bearing/elevation in
+  the observer's level frame (:func:`mavtrack.filter.measurement.range_bearing_elevation`),
+  with the pointing error the same in every direction about the line of sight. Fused as the
+  project's own message is: the same reading gives the same track whichever path it came by.
+  (A relative position ``r u`` with ``R = sr^2 u u^T + r^2 sa^2 (I - u u^T)`` was tried first:
+  its R, taken at the measured range, weights short readings more and biased the track 0.8 m
+  short over 200 runs at 300 m, where range/bearing/elevation is unbiased.)
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mavtrack.attitude import Vec3
+from mavtrack.filter.measurement import Measurement, range_bearing_elevation
 from mavtrack.frames import LocalFrame
 
 from .standard_inputs import GeoFix
 
 Array = np.ndarray
-
-_EYE3 = np.eye(3)
 
 
 def _to_tracker(
@@ -45,20 +45,26 @@ def geo_fix_position(frame: LocalFrame, fix: GeoFix, observer_enu_m: Array) -> t
     return target_enu_m - observer_enu_m, r
 
 
-def line_of_sight_position(
+def line_of_sight_measurement(
     frame: LocalFrame,
     observer_enu_m: Array,
     direction_ned: Vec3,
     range_m: float,
     range_sigma_m: float,
     angle_sigma_rad: float,
-) -> tuple[Array, Array]:
-    """``range_m`` along the unit ``direction_ned`` (in the observer's own NED), as a
-    relative position and its covariance (tracker ENU)."""
+) -> Measurement:
+    """``range_m`` along the unit ``direction_ned`` (the observer's own NED) as the paper's
+    range/bearing/elevation in the observer's level frame, the pointing error the same in every
+    direction about the line of sight: elevation sigma ``sa``, bearing sigma ``sa / cos(el)``
+    (its cross-range ``r cos(el) sigma_b`` is ``r sa``), at most pi (within 0.1 deg of the
+    vertical for 0.33 deg: there the bearing says nothing and is weighted so)."""
     n, e, d = direction_ned
-    u = np.array([e, n, -d])  # the observer's local ENU
-    u /= np.linalg.norm(u)
-    along = np.outer(u, u)
-    r_local = range_sigma_m**2 * along + (range_m * angle_sigma_rad) ** 2 * (_EYE3 - along)
+    horizontal = math.hypot(n, e)
+    elevation = math.atan2(-d, horizontal)
+    bearing = math.atan2(e, n)
+    cos_el = horizontal / math.sqrt(horizontal * horizontal + d * d)
+    bearing_sigma = min(math.pi, angle_sigma_rad / max(cos_el, angle_sigma_rad / math.pi))
+    z = np.array([range_m, bearing, elevation])
+    r = np.diag([range_sigma_m**2, bearing_sigma**2, angle_sigma_rad**2])
     lat, lon, _ = frame.to_geodetic(observer_enu_m)
-    return _to_tracker(frame, lat, lon, range_m * u, r_local)
+    return range_bearing_elevation(z, r, frame.rotation_to_local(lat, lon))

@@ -1,68 +1,110 @@
-"""The same truth through the project's message and through a geolocating camera's
-CAMERA_TRACKING_GEO_STATUS: both make one track of the target, the same to within the
-messages' resolution (the camera's stated accuracy is isotropic, the larger axis of the
-reading's own)."""
+"""The same truth through the project's message and through each standard form `mavtrack sim
+--sensor-messages` sends: every form makes one track of the target, the same to within the
+messages' resolution where the form carries the reading whole (LANDING_TARGET's position,
+a gimbal with its rangefinder), and as good where the form changes its accuracy (the camera's
+isotropic h_acc, ADS-B's configured one, a gimbal camera's added pointing error)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from mavtrack.config import TrackerConfig, load_scenario
+from mavtrack.config import InputsConfig, ScenarioConfig, TrackerConfig, load_scenario
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import Codec
 from mavtrack.service.pipeline import TrackerPipeline
 from sim.uav_plan import plan
 from tests.conftest import CONFIG_DIR
 
-CFG = load_scenario(
+# scenario 1's straight leg, 2 to 35 km away: the camera and the gimbal camera
+FAR = load_scenario(
     CONFIG_DIR / "scenario1.toml", ["run.duration_s=200", "target.maneuver.start_s=190"]
 )
+# 300 m away: within DISTANCE_SENSOR's uint16 cm, and ADS-B's accuracy about the reading's
+NEAR = load_scenario(
+    CONFIG_DIR / "scenario1.toml",
+    [
+        "run.duration_s=60",
+        "target.initial_range_m=300",
+        "target.speed_mps=2",
+        "observer.speed_mps=1",
+        "target.maneuver.start_s=50",
+    ],
+)
+STRAIGHT = {"far": slice(130, 186), "near": slice(30, 49)}  # the leg before the turn
+INPUTS: dict[str, dict[str, object]] = {
+    "gimbal_distance_sensor": {"gimbal_rangefinder_id": 0},
+    "gimbal_landing_target": {"landing_target_camera": "gimbal"},
+    # ADS-B states no accuracy: the tracker is told the reading's larger sigma (10 m range)
+    "adsb": {"adsb_horizontal_sigma_m": 10.0, "adsb_geometric_altitude_sigma_m": 10.0},
+}
 
 
-def track(sensor_messages: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:  # type: ignore[type-arg]
-    """Per measurement time: the position error (m), the velocity error (m/s), the h_acc of
-    the camera (or NaN), and the source's counters."""
-    p = plan(CFG, 4, sensor_messages=sensor_messages)
-    pipeline = TrackerPipeline(TrackerConfig())
+def track(cfg: ScenarioConfig, form: str) -> tuple[np.ndarray, np.ndarray, dict]:  # type: ignore[type-arg]
+    """Per reading time: the estimate's position (scenario ENU, NaN if none) and velocity
+    error (m/s); and the source's counters."""
+    p = plan(cfg, 4, sensor_messages=form)
+    inputs = InputsConfig(**INPUTS.get(form, {}))  # type: ignore[arg-type]
+    pipeline = TrackerPipeline(TrackerConfig(inputs=inputs))
     sender, receiver = Codec(1, 1), Codec(0, 0)
-    o = CFG.origin
+    o = cfg.origin
     frame = LocalFrame(o.latitude_deg, o.longitude_deg, o.altitude_m)
-    pos, vel, acc = [], [], []
-    times = p.truth.times_s.tolist()
+    times = p.truth.times_s
+    pos = np.full((len(times), 3), np.nan)
+    vel = np.full(len(times), np.nan)
     for t, m in p.events:
         (f,) = receiver.decode(sender.encode(m)).frames
         decision = pipeline.handle(f, now_s=t)  # the receiver's clock: as the link delivers
         for e in decision.estimates:
             if e.age_s:
                 continue
-            k = (
-                times.index(round(e.time_usec * 1e-6, 6))
-                if round(e.time_usec * 1e-6, 6) in times
-                else None
-            )
-            if k is None:
-                k = int(np.argmin(np.abs(np.asarray(times) - e.time_usec * 1e-6)))
-            enu = frame.to_enu(e.lat_deg, e.lon_deg, e.alt_m)
-            pos.append(np.linalg.norm(enu - p.truth.target_enu_m[k]))
-            vel.append(np.linalg.norm(e.output.x[:3] - p.truth.target_vel_enu_mps[k]))
-            acc.append(getattr(m, "h_acc", np.nan))
-    src = pipeline.counters()["sources"]["1/1"]
-    return np.array(pos), np.array(vel), np.array(acc), src
+            k = int(np.argmin(np.abs(times - e.time_usec * 1e-6)))
+            assert abs(times[k] - e.time_usec * 1e-6) < 1e-6  # on a reading's own time
+            pos[k] = frame.to_enu(e.lat_deg, e.lon_deg, e.alt_m)
+            vel[k] = np.linalg.norm(e.output.x[:3] - p.truth.target_vel_enu_mps[k])
+    return pos, vel, pipeline.counters()["sources"]["1/1"]
 
 
-def test_the_camera_path_tracks_the_same_target_within_its_accuracy() -> None:
-    pos_own, vel_own, _, src_own = track("mavtrack")
-    pos_cam, vel_cam, h_acc, src_cam = track("camera_tracking_geo")
-    assert len(pos_own) == 201 and len(pos_cam) >= 195  # every reading an estimate
-    assert set(src_own["rejected"]) <= {"outlier"}
-    assert set(src_cam["rejected"]) <= {"outlier", "ownship_before_history"}
-    assert src_cam["fused"] >= 195 * 6  # the fixes and the camera's readings
-    late = slice(130, 186)  # the straight leg before the turn at 190 s
-    # each within what its messages say of the target
-    assert np.sqrt(np.mean(pos_cam[late] ** 2)) < np.mean(h_acc[late])
-    # the same track: the error is across the line of sight, where both carry the bearing
-    # (measured: 72.6 and 72.7 m, 0.57 and 0.55 m/s); the camera's isotropic accuracy drops the
-    # 10 m range, which along the line of sight the filter hardly needs at 35 km
-    rms_own, rms_cam = (float(np.sqrt(np.mean(e[late] ** 2))) for e in (pos_own, pos_cam))
-    assert abs(rms_cam - rms_own) < 0.25 * rms_own
-    assert np.sqrt(np.mean(vel_own[late] ** 2)) < 2.0 and np.sqrt(np.mean(vel_cam[late] ** 2)) < 2.0
+def errors(cfg: ScenarioConfig, pos: np.ndarray) -> np.ndarray:  # type: ignore[type-arg]
+    truth = plan(cfg, 4).truth.target_enu_m
+    return np.linalg.norm(pos - truth, axis=1)
+
+
+@pytest.fixture(scope="module")
+def own() -> dict[str, tuple[np.ndarray, np.ndarray, dict]]:  # type: ignore[type-arg]
+    return {"far": track(FAR, "mavtrack"), "near": track(NEAR, "mavtrack")}
+
+
+@pytest.mark.parametrize(
+    "where, form",
+    [
+        ("far", "camera_tracking_geo"),
+        ("far", "landing_target"),
+        ("far", "gimbal_landing_target"),
+        ("near", "adsb"),
+        ("near", "gimbal_distance_sensor"),
+        ("near", "landing_target"),
+    ],
+)
+def test_each_form_tracks_the_target_as_the_project_message_does(own, where, form) -> None:
+    cfg = FAR if where == "far" else NEAR
+    pos_own, vel_own, src_own = own[where]
+    pos, vel, src = track(cfg, form)
+    n = len(pos)
+    assert not np.isnan(pos_own).any() and not np.isnan(pos).any()  # every reading an estimate
+    assert set(src_own["rejected"]) <= {"outlier"} and set(src["rejected"]) <= {"outlier"}
+    assert sum(src["rejected"].values()) <= 1 and src["fused"] >= 3 * n - 1
+    late = STRAIGHT[where]
+    err_own, err = errors(cfg, pos_own)[late], errors(cfg, pos)[late]
+    rms_own, rms = (float(np.sqrt(np.mean(e**2))) for e in (err_own, err))
+    if form in ("landing_target", "gimbal_distance_sensor"):
+        # the reading whole: the same track, to the messages' resolution (a float32 position
+        # is 2 mm at 35 km, DISTANCE_SENSOR 1 cm); measured: at most 3.7 mm (far), 2.8 mm
+        # (rangefinder) and 0.24 mm (near) apart; RMS 72.60 beside 72.61 m, 2.72 beside 2.72
+        gap = np.linalg.norm(pos - pos_own, axis=1)
+        assert gap.max() < (0.02 if where == "far" else 0.01), gap.max()
+    else:
+        # the accuracy changed by the form: as good, measured 72.66 (camera) and 70.99 m
+        # (gimbal camera) beside 72.61 m, 2.81 m (ADS-B) beside 2.72 m
+        assert abs(rms - rms_own) < 0.25 * rms_own, (rms, rms_own)
+    assert np.sqrt(np.mean(vel[late] ** 2)) < 2.0 * max(0.3, np.sqrt(np.mean(vel_own[late] ** 2)))
