@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import Final, Literal
+from typing import ClassVar, Final, Generic, Literal, TypeVar
 
 Direction = Literal["udpin", "udpout", "udpbcast"]
 TcpDirection = Literal["tcp", "tcpin"]
@@ -70,38 +70,41 @@ def _bracketed(host: str) -> str:
     return f"[{host}]" if ":" in host else host
 
 
+_D = TypeVar("_D", Direction, TcpDirection)
+
+
 @dataclass(frozen=True, slots=True)
-class UdpEndpoint:
-    direction: Direction
+class _HostPortEndpoint(Generic[_D]):
+    """What a UDP and a TCP endpoint share: a direction (the scheme), HOST and PORT."""
+
+    direction: _D
     host: str  # without brackets, also for IPv6
     port: int
+    _listener: ClassVar[str]  # the direction that listens (port 0 allowed)
 
     def __post_init__(self) -> None:
         _check_host_port(self.host, self.port, 0 if self.is_listener else 1, self.direction)
 
     @property
     def is_listener(self) -> bool:
-        return self.direction == "udpin"
+        return self.direction == self._listener
 
     def __str__(self) -> str:
         return f"{self.direction}:{_bracketed(self.host)}:{self.port}"
 
 
 @dataclass(frozen=True, slots=True)
-class TcpEndpoint:
-    direction: TcpDirection
-    host: str  # without brackets, also for IPv6
-    port: int
+class UdpEndpoint(_HostPortEndpoint[Direction]):
+    """``udpin``, ``udpout`` or ``udpbcast`` at HOST:PORT."""
 
-    def __post_init__(self) -> None:
-        _check_host_port(self.host, self.port, 0 if self.is_listener else 1, self.direction)
+    _listener: ClassVar[str] = "udpin"
 
-    @property
-    def is_listener(self) -> bool:
-        return self.direction == "tcpin"
 
-    def __str__(self) -> str:
-        return f"{self.direction}:{_bracketed(self.host)}:{self.port}"
+@dataclass(frozen=True, slots=True)
+class TcpEndpoint(_HostPortEndpoint[TcpDirection]):
+    """``tcp`` (connect out) or ``tcpin`` (listen) at HOST:PORT."""
+
+    _listener: ClassVar[str] = "tcpin"
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,7 +22,9 @@ The rules:
   failed attempt, waiting ``reconnect_min_s`` doubling to at most ``reconnect_max_s`` between
   failures (the first try after a drop is at once). A serial device that goes away (a USB radio
   unplugged) is reopened on the same rule. Counted: ``connections``, ``reconnects`` (every
-  connection after the first), ``connect_failures``, ``disconnects``.
+  connection after the first), ``connect_failures``, ``disconnects``. Waiting is said once an
+  outage (not once a retry), on stderr by default (the ``notice`` option):
+  ``waiting for HOST:PORT (connection refused), retrying``, then ``connected to HOST:PORT``.
 - **Frames sent while down** wait in a bounded queue (``send_queue_size``), oldest dropped
   (``send_dropped_overflow``), and go out in order on the next connection; ``send`` returns
   True for a queued frame (accepted). A peer that stops reading cannot grow the write buffer
@@ -38,6 +40,8 @@ The rules:
   link (its peer is the connection) and returns False.
 - A frame cut off by a drop is discarded (``partial_frames_discarded``); the bytes of the new
   connection start a new stream.
+- **Close.** :meth:`StreamLink.aclose` lets what was written go out (at most
+  ``FLUSH_AT_CLOSE_S``) before the connection closes; ``close`` does not wait.
 """
 
 from __future__ import annotations
@@ -46,15 +50,17 @@ import asyncio
 import contextlib
 import os
 import socket
+import sys
 import termios
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Final, Self
 
 from mavtrack.mavlink.endpoints import SerialEndpoint, TcpEndpoint
 from mavtrack.mavlink.stream import StreamFramer
 
-from .udp import Address, LinkCounters
+from .udp import Address, LinkCounters, ReceivingLink
 
 __all__ = ["SerialLink", "StreamCounters", "StreamLink", "TcpClientLink", "TcpServerLink"]
 
@@ -64,6 +70,20 @@ DEFAULT_RECONNECT_MIN_S: Final = 0.1
 DEFAULT_RECONNECT_MAX_S: Final = 2.0
 DEFAULT_SEND_QUEUE_SIZE: Final = 256  # frames kept while the link is down
 DEFAULT_WRITE_BUFFER_LIMIT: Final = 256 * 1024  # bytes the kernel and asyncio may hold for us
+FLUSH_AT_CLOSE_S: Final = 2.0  # aclose: what was written may take this long to go out
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _reason(exc: OSError) -> str:
+    """Why a connect or an open failed, in a few words: ``connection refused``."""
+    if isinstance(exc, TimeoutError) and exc.errno is None:  # asyncio.wait_for's
+        return f"no answer in {CONNECT_TIMEOUT_S:g} s"
+    if exc.errno is not None and not isinstance(exc, socket.gaierror):  # gaierror: EAI_*
+        return os.strerror(exc.errno).lower()
+    return exc.strerror.lower() if exc.strerror else str(exc) or type(exc).__name__
 
 
 @dataclass
@@ -81,8 +101,10 @@ class StreamCounters(LinkCounters):
     partial_frames_discarded: int = 0  # a frame cut off by a drop
 
 
-class StreamLink:
+class StreamLink(ReceivingLink):
     """What the three stream links share: the framer, the queues, the counters, the writer."""
+
+    counters: StreamCounters
 
     def __init__(
         self,
@@ -92,18 +114,18 @@ class StreamLink:
         reconnect_max_s: float = DEFAULT_RECONNECT_MAX_S,
         send_queue_size: int = DEFAULT_SEND_QUEUE_SIZE,
         write_buffer_limit: int = DEFAULT_WRITE_BUFFER_LIMIT,
+        notice: Callable[[str], None] = _stderr,
     ) -> None:
         if queue_size < 1 or send_queue_size < 1:
             raise ValueError("queue_size and send_queue_size must be >= 1")
         if not 0 < reconnect_min_s <= reconnect_max_s:
             raise ValueError("need 0 < reconnect_min_s <= reconnect_max_s")
+        super().__init__(queue_size)
         self.counters = StreamCounters()
         self.reconnect_min_s = reconnect_min_s
         self.reconnect_max_s = reconnect_max_s
+        self._notice = notice  # "waiting for ...", "connected to ...": once an outage
         self.connected = asyncio.Event()  # set while a connection is up
-        self._queue: deque[tuple[bytes, Address]] = deque()
-        self._queue_size = queue_size
-        self._ready = asyncio.Event()
         self._out: deque[bytes] = deque()
         self._send_queue_size = send_queue_size
         self._write_buffer_limit = write_buffer_limit
@@ -149,16 +171,6 @@ class StreamLink:
         self.counters.bytes_sent += len(data)
         return True
 
-    async def recv(self) -> tuple[bytes, Address]:
-        """The oldest queued packet (one frame, or a run of junk bytes) and where it came from."""
-        while not self._queue:
-            self._ready.clear()
-            await self._ready.wait()
-        return self._queue.popleft()
-
-    def pending(self) -> int:
-        return len(self._queue)
-
     def close(self) -> None:
         self._closed = True
         if self._task is not None:
@@ -167,11 +179,18 @@ class StreamLink:
             self._writer.close()
 
     async def aclose(self) -> None:
-        """:meth:`close`, and wait for the link's task to end."""
+        """:meth:`close`, and wait for the link's task to end and for what was written to go
+        out (at most ``FLUSH_AT_CLOSE_S``: a peer that stopped reading is cut off)."""
+        writer = self._writer
         self.close()
         if self._task is not None:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
+        if writer is not None:
+            try:
+                await asyncio.wait_for(writer.wait_closed(), FLUSH_AT_CLOSE_S)
+            except OSError:  # the peer reset it, or did not read in time (TimeoutError)
+                writer.transport.abort()
 
     async def __aenter__(self) -> StreamLink:
         return self
@@ -196,7 +215,7 @@ class StreamLink:
             while chunk := await reader.read(READ_SIZE):
                 c.bytes_received += len(chunk)
                 for packet in self._framer.feed(chunk):
-                    self._received(packet, address)
+                    self._enqueue(packet, address)  # one frame, or a run of junk bytes
         except (OSError, asyncio.IncompleteReadError) as exc:
             self._error(exc)
         finally:
@@ -215,32 +234,33 @@ class StreamLink:
             self.counters.datagrams_sent += 1
             self.counters.bytes_sent += len(data)
 
-    def _received(self, packet: bytes, address: Address) -> None:
-        self.counters.datagrams_received += 1
-        if len(self._queue) >= self._queue_size:
-            self._queue.popleft()
-            self.counters.datagrams_dropped_overflow += 1
-        self._queue.append((packet, address))
-        self._ready.set()
-
-    def _error(self, exc: BaseException) -> None:
-        self.counters.errors = [*self.counters.errors[-4:], f"{type(exc).__name__}: {exc}"]
-
     async def _reconnecting(self) -> None:
         """Connect, serve until the drop, connect again: at once after a drop, with a bounded
         doubling wait after each failure."""
         delay = self.reconnect_min_s
+        waiting = False
         while not self._closed:
             try:
                 reader, writer, address = await self._connect()
             except OSError as exc:
                 self.counters.connect_failures += 1
                 self._error(exc)
+                if not waiting:  # said once an outage, not once a retry
+                    waiting = True
+                    self._notice(f"waiting for {self._far_end} ({_reason(exc)}), retrying")
                 await asyncio.sleep(delay)
                 delay = min(2 * delay, self.reconnect_max_s)
                 continue
+            if waiting:
+                waiting = False
+                self._notice(f"connected to {self._far_end}")
             delay = self.reconnect_min_s
             await self._serve_connection(reader, writer, address)
+
+    @property
+    def _far_end(self) -> str:  # pragma: no cover
+        """What is connected to or opened, as the waiting notice names it."""
+        raise NotImplementedError
 
     async def _connect(
         self,
@@ -268,6 +288,10 @@ class TcpClientLink(StreamLink):
     def local_address(self) -> Address:
         """The server's address (what this link is "at"); the local socket changes."""
         return (self.endpoint.host, self.endpoint.port)
+
+    @property
+    def _far_end(self) -> str:
+        return str(self.endpoint).split(":", 1)[1]  # HOST:PORT, an IPv6 host in brackets
 
     async def _connect(self) -> tuple[asyncio.StreamReader, asyncio.StreamWriter, Address]:
         connecting = asyncio.open_connection(self.endpoint.host, self.endpoint.port)
@@ -343,8 +367,8 @@ class TcpServerLink(StreamLink):
             task.cancel()
 
     async def aclose(self) -> None:
-        self.close()
         tasks = list(self._client_tasks)
+        await super().aclose()  # closes the server and the client too, lets the writes out
         if tasks:
             await asyncio.gather(*tasks, return_exceptions=True)
         if self._server is not None:
@@ -372,6 +396,10 @@ class SerialLink(StreamLink):
     @property
     def local_address(self) -> Address:
         return (self.endpoint.device, 0)
+
+    @property
+    def _far_end(self) -> str:
+        return self.endpoint.device
 
     async def _after_first(
         self, first: tuple[asyncio.StreamReader, asyncio.StreamWriter, Address]
@@ -427,6 +455,13 @@ def configure_tty(fd: int, baud: int) -> None:
     speed = getattr(termios, f"B{baud}", None)
     if speed is None:
         raise OSError(f"baud {baud} is not supported by termios here")
+    try:
+        _raw(fd, speed)
+    except termios.error as exc:  # not a tty (ENOTTY): an OSError, as a missing device is
+        raise OSError(*exc.args) from None
+
+
+def _raw(fd: int, speed: int) -> None:
     iflag, oflag, cflag, lflag, _, _, cc = termios.tcgetattr(fd)
     iflag &= ~(
         termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP | termios.INLCR

@@ -47,6 +47,42 @@ class LinkCounters:
     errors: list[str] = field(default_factory=list)  # the last few socket errors
 
 
+class ReceivingLink:
+    """The receive side every link shares (UDP here, the byte streams in
+    :mod:`mavtrack.service.stream_links`): each packet received (a datagram, or one frame cut
+    from a stream) waits with its sender in a bounded queue, the oldest dropped and counted when
+    it is full, until the owner takes it with :meth:`recv`; socket errors are kept, the last
+    few, in ``counters.errors``."""
+
+    counters: LinkCounters
+
+    def __init__(self, queue_size: int) -> None:
+        self._queue: deque[tuple[bytes, Address]] = deque()
+        self._queue_size = queue_size
+        self._ready = asyncio.Event()
+
+    async def recv(self) -> tuple[bytes, Address]:
+        """The oldest queued packet and where it came from; waits for one."""
+        while not self._queue:
+            self._ready.clear()
+            await self._ready.wait()
+        return self._queue.popleft()
+
+    def pending(self) -> int:
+        return len(self._queue)
+
+    def _enqueue(self, packet: bytes, addr: Address) -> None:
+        self.counters.datagrams_received += 1
+        if len(self._queue) >= self._queue_size:
+            self._queue.popleft()
+            self.counters.datagrams_dropped_overflow += 1
+        self._queue.append((packet, addr))
+        self._ready.set()
+
+    def _error(self, exc: BaseException) -> None:
+        self.counters.errors = [*self.counters.errors[-4:], f"{type(exc).__name__}: {exc}"]
+
+
 class _Protocol(asyncio.DatagramProtocol):
     def __init__(self, link: UdpLink) -> None:
         self.link = link
@@ -59,17 +95,15 @@ class _Protocol(asyncio.DatagramProtocol):
         self.link._error(exc)
 
 
-class UdpLink:
+class UdpLink(ReceivingLink):
     """One UDP endpoint. Create with :meth:`open`; use as an async context manager."""
 
     def __init__(self, endpoint: UdpEndpoint, queue_size: int) -> None:
         if queue_size < 1:
             raise ValueError(f"queue_size must be >= 1, got {queue_size}")
+        super().__init__(queue_size)
         self.endpoint = endpoint
         self.counters = LinkCounters()
-        self._queue: deque[tuple[bytes, Address]] = deque()
-        self._queue_size = queue_size
-        self._ready = asyncio.Event()
         self._transport: asyncio.DatagramTransport | None = None
         self._peer: Address | None = None
         self._broadcasting = False  # udpbcast before answer() named a replier
@@ -172,16 +206,6 @@ class UdpLink:
         self.counters.bytes_sent += len(data)
         return True
 
-    async def recv(self) -> tuple[bytes, Address]:
-        """The oldest queued datagram and its sender; waits for one."""
-        while not self._queue:
-            self._ready.clear()
-            await self._ready.wait()
-        return self._queue.popleft()
-
-    def pending(self) -> int:
-        return len(self._queue)
-
     def close(self) -> None:
         if self._transport is not None:
             self._transport.close()
@@ -193,13 +217,5 @@ class UdpLink:
         self.close()
 
     def _received(self, data: bytes, addr: Address) -> None:
-        self.counters.datagrams_received += 1
         self.counters.bytes_received += len(data)
-        if len(self._queue) >= self._queue_size:
-            self._queue.popleft()
-            self.counters.datagrams_dropped_overflow += 1
-        self._queue.append((data, addr))
-        self._ready.set()
-
-    def _error(self, exc: Exception) -> None:
-        self.counters.errors = [*self.counters.errors[-4:], f"{type(exc).__name__}: {exc}"]
+        self._enqueue(data, addr)

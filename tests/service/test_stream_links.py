@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import os
 import termios
 from collections import Counter
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -212,6 +214,36 @@ def test_tcp_client_keeps_trying_with_a_bounded_backoff() -> None:
     assert any("Connect" in e or "refused" in e for e in c["errors"])
 
 
+async def _waits_then_connects() -> tuple[list[str], list[str], int]:
+    probe = await asyncio.start_server(lambda r, w: None, "127.0.0.1", 0)
+    port = probe.sockets[0].getsockname()[1]
+    probe.close()
+    await probe.wait_closed()
+    notices: list[str] = []
+    async with await open_link(f"tcp:127.0.0.1:{port}", notice=notices.append, **FAST) as link:
+        await until(lambda: link.counters.connect_failures >= 3, "three failures")
+        waiting = list(notices)
+        server = _Server()
+        await server.start(port)
+        await asyncio.wait_for(link.connected.wait(), DEADLINE_S)
+        await server.stop()
+        await until(lambda: link.counters.connect_failures >= 6, "three more, after the drop")
+        return waiting, notices, port
+
+
+def test_tcp_client_says_once_an_outage_that_it_waits_and_when_it_connected() -> None:
+    waiting, notices, port = asyncio.run(_waits_then_connects())
+    line = f"waiting for 127.0.0.1:{port} (connection refused), retrying"
+    assert waiting == [line]  # once, however many attempts failed
+    assert notices == [line, f"connected to 127.0.0.1:{port}", line]  # once more: a new outage
+
+
+def test_the_waiting_notice_goes_to_stderr_by_default(capfd: pytest.CaptureFixture[str]) -> None:
+    asyncio.run(_connect_fails_while_nobody_listens())
+    err = capfd.readouterr().err
+    assert err.count("(connection refused), retrying") == 1, err
+
+
 # -- tcpin: the newest client replaces the one before ----------------------------------------
 
 
@@ -293,6 +325,77 @@ def test_a_missing_serial_device_fails_at_open() -> None:
 
     with pytest.raises(FileNotFoundError):
         asyncio.run(go())
+
+
+def test_a_serial_device_that_is_not_a_tty_fails_at_open_with_an_os_error(tmp_path: Path) -> None:
+    plain = tmp_path / "not-a-tty"
+    plain.write_bytes(b"")
+
+    async def go() -> None:
+        await open_link(f"{plain},57600")
+
+    with pytest.raises(OSError) as raised:  # not termios.error: the CLI reports an OSError
+        asyncio.run(go())
+    assert raised.value.errno == errno.ENOTTY
+
+
+async def _frames_from_master(master: int, n: int) -> list[str]:
+    """The names of the next ``n`` frames the link wrote, read at the pty's master side."""
+    loop = asyncio.get_running_loop()
+    reader = asyncio.StreamReader()
+    loop.add_reader(master, lambda: reader.feed_data(os.read(master, 4096)))
+    try:
+        return await read_frames(reader, n)
+    finally:
+        loop.remove_reader(master)
+
+
+async def _serial_reopens(path: Path) -> tuple[dict[str, Any], list[str], list[str]]:
+    """A radio at ``path`` (a symlink, as /dev/serial/by-id/... is) unplugged and plugged in
+    again: the pty goes away with the link open, the path is gone, then names a new pty."""
+    notices: list[str] = []
+    master, slave = os.openpty()
+    os.symlink(os.ttyname(slave), path)
+    link = await SerialLink.open(SerialEndpoint(str(path), 57600), notice=notices.append, **FAST)
+    os.close(slave)  # the link has its own
+    uav, ours = Codec(1, 1), Codec(1, 191)
+    try:
+        os.write(master, heartbeat(uav))
+        await asyncio.wait_for(link.recv(), DEADLINE_S)
+
+        os.close(master)  # unplugged: the tty hangs up, the path goes
+        master = -1
+        path.unlink()
+        await until(lambda: link.counters.disconnects == 1, "the drop")
+        await until(lambda: link.counters.connect_failures >= 3, "reopens of a missing device")
+        assert link.send(heartbeat(ours))  # queued while down
+
+        master, slave = os.openpty()  # plugged in again: a new tty behind the same path
+        os.symlink(os.ttyname(slave), path)
+        await asyncio.wait_for(link.connected.wait(), DEADLINE_S)
+        os.close(slave)
+        back = await _frames_from_master(master, 1)  # what waited goes out on the new tty
+        os.write(master, heartbeat(uav))
+        data, address = await asyncio.wait_for(link.recv(), DEADLINE_S)
+        assert address == (str(path), 0)
+        got = [f.name for f in Codec(0, 0).decode(data).frames]
+        return vars(link.counters).copy(), notices, back + got
+    finally:
+        await link.aclose()
+        if master >= 0:
+            os.close(master)
+
+
+def test_serial_reopens_a_device_that_went_away_and_came_back(tmp_path: Path) -> None:
+    path = tmp_path / "ttyRADIO"
+    c, notices, names = asyncio.run(_serial_reopens(path))
+    assert names == ["HEARTBEAT", "HEARTBEAT"]  # out on the new tty, and in from it
+    assert c["connections"] == 2 and c["reconnects"] == 1 and c["disconnects"] == 1
+    assert c["connect_failures"] >= 3 and c["send_queued"] == 1
+    assert any("FileNotFoundError" in e for e in c["errors"])
+    # said once for the whole outage, however many reopens failed
+    assert notices == [f"waiting for {path} (no such file or directory), retrying",
+                       f"connected to {path}"]  # fmt: skip
 
 
 # -- udpbcast ---------------------------------------------------------------------------
