@@ -171,9 +171,7 @@ class TrackTables:
         return sum(len(t) for t in self._tables.values())
 
     def __contains__(self, target_id: object) -> bool:
-        return isinstance(target_id, int | InputKey) and target_id in (
-            self._table(target_id) or ()
-        )
+        return isinstance(target_id, int | InputKey) and target_id in (self._table(target_id) or ())
 
     def __iter__(self) -> Iterator[TrackKey]:
         return iter(self.ids())

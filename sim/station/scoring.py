@@ -73,7 +73,9 @@ def score(
     """Table 2's convergence of one target's estimates (default: the target with the most
     estimates on truth times, ties to the lowest id).
 
-    Estimates are aligned to the truth's measurement times by ``time_usec == round(t * 1e6)``;
+    Estimates are aligned to the truth's measurement times by ``time_usec == round(t * 1e6)``
+    (or, within :data:`NEAR_S`, the nearest truth time, the estimate taken back to it along
+    its own velocity: the standard inputs are placed by the receiver's clock);
     a truth time without an estimate is NaN (it says nothing either way about convergence),
     an estimate off every truth time is left out, and of two estimates for one time the first
     counts. Raises ValueError when nothing can be scored (no estimates of the target, or none
@@ -96,18 +98,43 @@ def _by_target(station_estimates: Iterable[StationEstimate]) -> dict[int, list[S
     return by_target
 
 
-def _step_of(truth: TruthRecord) -> dict[int, int]:
-    """The truth's measurement step of each time, as ``time_usec == round(t * 1e6)``."""
-    times_usec = np.round(truth.times_s * 1e6).astype(np.int64)
-    return {int(u): k for k, u in enumerate(times_usec)}
+# How far from a truth time an estimate may be and still stand for it: standard inputs with
+# no time of their own are placed by the receiver's clock, a few milliseconds after the
+# reading; 0.1 s is far above that, and below the 0.2 s between the ownship fixes that
+# coasting estimates are placed at, so one of those is never taken for a reading's.
+NEAR_S = 0.1
 
 
-def _on_truth_times(
-    by_target: dict[int, list[StationEstimate]], step_of: dict[int, int]
-) -> dict[int, int]:
+class Steps:
+    """The truth's measurement step of a time: ``time_usec == round(t * 1e6)``, or the
+    nearest truth time within :data:`NEAR_S`."""
+
+    def __init__(self, truth: TruthRecord) -> None:
+        self.times_usec = np.round(truth.times_s * 1e6).astype(np.int64)
+        self._exact = {int(u): k for k, u in enumerate(self.times_usec)}
+
+    def get(self, time_usec: int) -> int | None:
+        k = self._exact.get(time_usec)
+        if k is not None or not len(self.times_usec):
+            return k
+        i = int(np.searchsorted(self.times_usec, time_usec))
+        near = [j for j in (i - 1, i) if 0 <= j < len(self.times_usec)]
+        best = min(near, key=lambda j: abs(int(self.times_usec[j]) - time_usec))
+        return best if abs(int(self.times_usec[best]) - time_usec) <= NEAR_S * 1e6 else None
+
+    def offset_s(self, time_usec: int, k: int) -> float:
+        """How long after truth step ``k`` an estimate at ``time_usec`` is."""
+        return (time_usec - int(self.times_usec[k])) * 1e-6
+
+
+def _step_of(truth: TruthRecord) -> Steps:
+    return Steps(truth)
+
+
+def _on_truth_times(by_target: dict[int, list[StationEstimate]], step_of: Steps) -> dict[int, int]:
     """Per target: how many truth measurement times have an estimate of it."""
     return {
-        t: len({step_of[e.time_usec] for e in mine if e.time_usec in step_of})
+        t: len({k for k in (step_of.get(e.time_usec) for e in mine) if k is not None})
         for t, mine in by_target.items()
     }
 
@@ -121,7 +148,7 @@ def _target_score(
     mine: list[StationEstimate],
     n_on: int,
     truth: TruthRecord,
-    step_of: dict[int, int],
+    step_of: Steps,
     target_id: int,
     *,
     raising: bool = True,
@@ -138,7 +165,7 @@ def _target_score(
 
 
 def _evaluate(
-    mine: list[StationEstimate], truth: TruthRecord, step_of: dict[int, int], tid: int
+    mine: list[StationEstimate], truth: TruthRecord, step_of: Steps, tid: int
 ) -> ScenarioResult:
     """:func:`score` of ``mine``, the estimates of target ``tid``."""
     if not mine:
@@ -151,9 +178,9 @@ def _evaluate(
     if not picked:
         raise ValueError(
             f"none of the {len(mine)} estimates of target {tid} is at a measurement time of "
-            f"the truth (time_usec == round(time_s * 1e6), truth from {truth.times_s[0]:g} s to "
-            f"{truth.times_s[-1]:g} s, estimates from {mine[0].time_s:g} s): is it the right "
-            "truth file?"
+            f"the truth (within {NEAR_S} s of round(time_s * 1e6), truth from "
+            f"{truth.times_s[0]:g} s to {truth.times_s[-1]:g} s, estimates from "
+            f"{mine[0].time_s:g} s): is it the right truth file?"
         )
     steps = np.array(sorted(picked), dtype=np.intp)
     chosen = [picked[int(k)] for k in steps]
@@ -174,6 +201,11 @@ def _evaluate(
     n_steps = truth.times_s.shape[0]
     x = np.full((1, n_steps, 6), np.nan)
     x[0, steps, :3] = vel_origin
+    # an estimate near a truth time (not on it) is taken back to it along its own velocity
+    offset_s = np.array(
+        [step_of.offset_s(e.time_usec, int(k)) for e, k in zip(chosen, steps, strict=True)]
+    )
+    target_enu_m = target_enu_m - vel_origin * offset_s[:, np.newaxis]
     x[0, steps, 3:] = target_enu_m - truth.observer_enu_m[steps]  # R = target - observer
     nis = np.full((1, n_steps), np.nan)
     nis[0, steps] = [e.nis for e in chosen]

@@ -378,6 +378,23 @@ def test_perfect_estimates_score_zero_and_converge_at_once(record2: TruthRecord)
     assert result.estimates.nis[0, 5] == 3.0 and result.estimates.statistic[0, 5] == 15.0
 
 
+def test_estimates_a_little_after_the_truth_times_are_scored_there(record2: TruthRecord) -> None:
+    """The standard inputs' estimates are placed by the receiver's clock, milliseconds after
+    the reading: 3 ms late, 3 ms further along, they score as the perfect ones; 0.2 s late
+    (an ownship fix's time, where coasting estimates are) they are not taken for readings."""
+    dt_s = 0.003
+    late = record2.__class__(
+        **{**record2.__dict__, "times_s": record2.times_s + dt_s,
+           "target_enu_m": record2.target_enu_m + record2.target_vel_enu_mps * dt_s}
+    )  # fmt: skip
+    result = score(received(truth_estimates(late)).estimates, record2)
+    assert result.convergence["before"]["total"][0] == 1.0
+    assert to_json(result)["rmse"]["mean"]["before"]["position_m"] < 0.05
+    off = record2.__class__(**{**record2.__dict__, "times_s": record2.times_s + 0.2})
+    with pytest.raises(ValueError, match="right truth file"):
+        score(received(truth_estimates(off)).estimates, record2)
+
+
 def test_a_course_10_deg_off_never_converges_on_course(record2: TruthRecord) -> None:
     station = received(truth_estimates(record2, course_offset_deg=10.0))
     result = score(station.estimates, record2)
