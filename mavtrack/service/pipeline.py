@@ -121,6 +121,8 @@ class TrackerPipeline:
             "tracks": self.track_count,
             "vehicles": len(self.vehicles),
             "lifecycle": dict(sorted(self.lifecycle.items())),
+            # the gimbals kept per vehicle are bounded: those pushed out by a newer one
+            "gimbals_dropped": sum(v.pointing.gimbals_dropped for v in self.vehicles.values()),
             "estimates_sent": self.estimates_sent,
         }
 

@@ -12,7 +12,10 @@ The geometry of the small synthetic UAV (:func:`fix`, :func:`measurement`) is th
 8 km away; times are seconds on the UAV's boot clock. Recorded frames (the simulated UAV's, read
 back from its tlog or taken off the wire) are re-stamped, moved or copied by
 :func:`restamp`, :func:`stale_copies`, :func:`hours_ahead`, :func:`gps_jump` and
-:func:`other_component_fix`.
+:func:`other_component_fix`. The standard inputs' builders (:func:`adsb_vehicle`,
+:func:`camera_geo_status`, :func:`gimbal_status`, :func:`ground_rangefinder`,
+:func:`landing_target`, :func:`attitude`) make valid frames of each, placed about a target
+(:func:`target_geodetic` of a recorded fix and measurement, :func:`about`).
 """
 
 from __future__ import annotations
@@ -322,6 +325,167 @@ def pack(frames: Iterable[bytes], max_bytes: int = MAX_DATAGRAM) -> list[bytes]:
     if cur:
         out.append(bytes(cur))
     return out
+
+
+# -- the standard inputs (common.xml): fresh track keys in every key space ---------------------
+
+ADSB_VALID: Final = dialect.ADSB_FLAGS_VALID_COORDS | dialect.ADSB_FLAGS_VALID_ALTITUDE
+GRID_M: Final = 20.0  # the floods' positions about the target: a grid this far apart,
+GRID_N: Final = 21  # this many a side (within +-200 m)
+NAN: Final = math.nan
+
+Geodetic = tuple[float, float, float]  # lat deg, lon deg, alt m
+
+
+def target_geodetic(raw_fix: bytes, raw_measurement: bytes) -> Geodetic:
+    """Where a recorded measurement puts its target: from the fix's position (the observer),
+    the range along the bearing (clockwise from north) and elevation in its own level frame."""
+    f, m = decode_one(raw_fix), decode_one(raw_measurement)
+    if f is None or m is None or f.get_type() != OWNSHIP or m.get_type() != MEASUREMENT:
+        raise ValueError("not a fix and a measurement")
+    ce = math.cos(m.elevation_rad)
+    rel = m.range_m * np.array(
+        [ce * math.sin(m.bearing_rad), ce * math.cos(m.bearing_rad), math.sin(m.elevation_rad)]
+    )
+    lat, lon, alt = geodesy.enu_to_geodetic(rel, f.lat * 1e-7, f.lon * 1e-7, f.alt * 1e-3)
+    return float(lat), float(lon), float(alt)
+
+
+def about(where: Geodetic, k: int) -> Geodetic:
+    """The ``k``-th point (mod GRID_N^2) of a level grid about ``where`` (a small offset: flat)."""
+    east = (k % GRID_N - GRID_N // 2) * GRID_M
+    north = (k // GRID_N % GRID_N - GRID_N // 2) * GRID_M
+    lat, lon, alt = where
+    dlat = math.degrees(north / EARTH_RADIUS_M)
+    dlon = math.degrees(east / (EARTH_RADIUS_M * math.cos(math.radians(lat))))
+    return lat + dlat, lon + dlon, alt
+
+
+def adsb_vehicle(codec: Codec, icao: int, where: Geodetic, **override: Any) -> bytes:
+    """An ADSB_VEHICLE of aircraft ``icao`` at ``where``, heard just now (tslc 0), with valid
+    coordinates and geometric altitude: a fix the tracker fuses (one track per address)."""
+    lat, lon, alt = where
+    fields: dict[str, Any] = dict(
+        ICAO_address=icao,
+        lat=round(lat * 1e7),
+        lon=round(lon * 1e7),
+        altitude_type=dialect.ADSB_ALTITUDE_TYPE_GEOMETRIC,
+        altitude=round(alt * 1000),
+        heading=0,
+        hor_velocity=0,
+        ver_velocity=0,
+        callsign=b"FLOOD",
+        emitter_type=dialect.ADSB_EMITTER_TYPE_LIGHT,
+        tslc=0,
+        flags=ADSB_VALID,
+        squawk=1200,
+    )
+    fields.update(override)
+    return codec.encode(dialect.MAVLink_adsb_vehicle_message(**fields))
+
+
+def camera_geo_status(codec: Codec, device_id: int, where: Geodetic, **override: Any) -> bytes:
+    """A CAMERA_TRACKING_GEO_STATUS of camera ``device_id`` of ``codec``'s component, ACTIVE,
+    tracking ``where`` to 10 m (15 m vertically): one track per (component, device id)."""
+    lat, lon, alt = where
+    fields: dict[str, Any] = dict(
+        tracking_status=dialect.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE,
+        lat=round(lat * 1e7),
+        lon=round(lon * 1e7),
+        alt=alt,
+        h_acc=10.0,
+        v_acc=15.0,
+        vel_n=NAN,
+        vel_e=NAN,
+        vel_d=NAN,
+        vel_acc=NAN,
+        dist=NAN,
+        hdg=NAN,
+        hdg_acc=NAN,
+        camera_device_id=device_id,
+    )
+    fields.update(override)
+    return codec.encode(dialect.MAVLink_camera_tracking_geo_status_message(**fields))
+
+
+def gimbal_status(codec: Codec, device_id: int, time_boot_ms: int, **override: Any) -> bytes:
+    """A GIMBAL_DEVICE_ATTITUDE_STATUS of gimbal ``device_id``: level, yaw north in the earth
+    frame (a valid attitude the tracker keeps, needing no ATTITUDE)."""
+    fields: dict[str, Any] = dict(
+        target_system=0,
+        target_component=0,
+        time_boot_ms=time_boot_ms % UINT32_WRAP_MS,
+        flags=dialect.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME,
+        q=[1.0, 0.0, 0.0, 0.0],
+        angular_velocity_x=NAN,
+        angular_velocity_y=NAN,
+        angular_velocity_z=NAN,
+        failure_flags=0,
+        delta_yaw=NAN,
+        delta_yaw_velocity=NAN,
+        gimbal_device_id=device_id,
+    )
+    fields.update(override)
+    return codec.encode(dialect.MAVLink_gimbal_device_attitude_status_message(**fields))
+
+
+def ground_rangefinder(codec: Codec, time_boot_ms: int, sensor_id: int = 0) -> bytes:
+    """A DISTANCE_SENSOR looking down (ArduPilot's first rangefinder): not the gimbal's."""
+    return codec.encode(
+        dialect.MAVLink_distance_sensor_message(
+            time_boot_ms=time_boot_ms % UINT32_WRAP_MS,
+            min_distance=20,
+            max_distance=60_000,
+            current_distance=30_000,
+            type=dialect.MAV_DISTANCE_SENSOR_LASER,
+            id=sensor_id,
+            orientation=dialect.MAV_SENSOR_ROTATION_PITCH_270,
+            covariance=255,
+            horizontal_fov=0.0,
+            vertical_fov=0.0,
+            quaternion=[0.0, 0.0, 0.0, 0.0],
+            signal_quality=0,
+        )
+    )
+
+
+def landing_target(codec: Codec, target_num: int, distance_m: float = 300.0) -> bytes:
+    """A LANDING_TARGET of ``target_num``: angles 0 (the image centre) and a distance, from a
+    companion's clock (``time_usec`` unused): one track per (component, target_num) once the
+    vehicle's ATTITUDE turns the body camera's line of sight; without one, refused."""
+    return codec.encode(
+        dialect.MAVLink_landing_target_message(
+            time_usec=123,
+            target_num=target_num,
+            frame=dialect.MAV_FRAME_BODY_FRD,
+            angle_x=0.0,
+            angle_y=0.0,
+            distance=distance_m,
+            size_x=0.0,
+            size_y=0.0,
+            x=0.0,
+            y=0.0,
+            z=0.0,
+            q=[1.0, 0.0, 0.0, 0.0],
+            type=dialect.LANDING_TARGET_TYPE_VISION_OTHER,
+            position_valid=0,
+        )
+    )
+
+
+def attitude(codec: Codec, time_boot_ms: int, yaw_rad: float = math.pi / 2) -> bytes:
+    """The autopilot's ATTITUDE at ``time_boot_ms`` (its boot clock): level, heading ``yaw_rad``."""
+    return codec.encode(
+        dialect.MAVLink_attitude_message(
+            time_boot_ms=time_boot_ms % UINT32_WRAP_MS,
+            roll=0.0,
+            pitch=0.0,
+            yaw=yaw_rad,
+            rollspeed=0.0,
+            pitchspeed=0.0,
+            yawspeed=0.0,
+        )
+    )
 
 
 # -- item 7: forged ids -------------------------------------------------------------------------

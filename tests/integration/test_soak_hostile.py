@@ -10,6 +10,18 @@ process: the UAV's own path, one address) to ``mavtrack serve``, whose estimates
   and measurements a minute and more old, one fix stamped 3 hours ahead, a 10 km GPS jump for
   3 s (the tap moves the UAV's fixes), and 20,460 fresh target ids packed 1,364 to a datagram
   (one such datagram every 10 s of the UAV's clock);
+- also on the UAV's path, the standard inputs, each frame valid unless said (positions within
+  200 m of where the UAV's newest measurement puts the real target; landing targets 300 m
+  below the UAV): ADSB_VEHICLE from the autopilot (1/1) of 20,000 fresh ICAO addresses, 160 a
+  second from 25 s to 150 s, every 8th again the second after (2,500: past initiation), and
+  one a second of the tracker's own ICAO block (125, refused); from 248 of the UAV's
+  components (1/2 .. 1/250 but 1/154, each heard first, at 20 s, by a HEARTBEAT), in bursts:
+  CAMERA_TRACKING_GEO_STATUS of 1,984 fresh (component, camera_device_id) keys in 4 bursts of
+  496, and 100 cameras not ACTIVE (refused); GIMBAL_DEVICE_ATTITUDE_STATUS of 2,976
+  (component, gimbal_device_id) pairs in 3 bursts, every 16th failing (refused), and 248
+  ground rangefinders (DISTANCE_SENSOR, ignored); LANDING_TARGET of 1,984 fresh (component,
+  target_num) keys in 4 bursts of 496, the first two before any ATTITUDE (refused,
+  ``vehicle_no_attitude``), the last two each after the autopilot's ATTITUDE;
 - from a stranger's port: a HEARTBEAT of each of the 65,536 system/component ids (1/1 among
   them), the UAV's own ids 1/1 (measurements of target 1 half a second after the real ones,
   20 m long; a phantom target 99; fixes 1 km off), 200 junk datagrams;
@@ -20,10 +32,14 @@ process: the UAV's own path, one address) to ``mavtrack serve``, whose estimates
   estimates of 50,000 target ids.
 
 It must hold up: the real target's estimates at the station for >= 95% of its measurements,
-and right (not blinded) on the straight leg; the tracker's memory flat and the fresh ids' tracks
-aged out; its log and counters bounded; every datagram and frame
-accounted for; serve and station exit 0 on SIGTERM and SIGINT. Every wait has a deadline; all
-checks are reported, then asserted together.
+and right (not blinded) on the straight leg; the tracker's memory flat and the fresh keys'
+tracks aged out; its log and counters bounded; every datagram and frame accounted for; the
+standard inputs' fresh keys started tracks in their own key spaces (>= 95%; ADS-B but about
+the GPS jump, when the tracker has no fix to place them by; none for the LANDING_TARGETs
+without ATTITUDE), ``tracks_evicted`` at least the evictions the floods force (each key space
+holds 256), each refused kind counted under its name, no internal error; serve and station
+exit 0 on SIGTERM and SIGINT. Every wait has a deadline; all checks are
+reported, then asserted together.
 """
 
 from __future__ import annotations
@@ -33,12 +49,14 @@ import csv
 import functools
 import itertools
 import math
+import os
 import random
 import signal
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections import Counter
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +65,7 @@ import numpy as np
 import pytest
 
 from mavtrack import geodesy
+from mavtrack.config import TrackerConfig
 from mavtrack.mavlink import TARGET_MEASUREMENT, TRACK_ESTIMATE_ID, Codec, TlogReader, dialect
 from mavtrack.mavlink.codec import packet_length
 from tests.integration import hostile
@@ -70,6 +89,57 @@ HEARTBEAT_ID = 0
 RIGHT = 0.90  # of the straight-leg measurement times: an estimate within the bounds below
 POSITION_ERR_M = 500.0
 SPEED_ERR_MPS = 10.0
+# the standard inputs, on the UAV's path (the tap: system 1, the UAV's address), about the target
+DEFAULTS = TrackerConfig()  # serve's configuration
+MAX_TRACKS = DEFAULTS.track.max_tracks_per_vehicle  # per key space
+LOST_AFTER_S = DEFAULTS.track.lost_after_s  # no track ages out sooner after its last measurement
+ADSB_FIRST_ICAO = 0x100000  # fresh ICAO addresses from here
+ADSB_OWN_ICAO = DEFAULTS.service.adsb_icao_base  # the tracker's own block on: refused
+ADSB_ICAOS = 20_000
+ADSB_FROM_S = 25.3
+ADSB_EVENTS = 125  # one a second: 160 new addresses, every 8th of the second before again
+ADSB_PER_EVENT = ADSB_ICAOS // ADSB_EVENTS
+ADSB_TWICE_EVERY = 8
+ADSB_WINDOW = 6  # seconds of addresses whose tracks all start within < LOST_AFTER_S
+ADSB_BLOCK = 0xFE000000  # an ADS-B track's MAVTRACK_TRACK_ESTIMATE id: | ICAO
+# the UAV's components the camera, gimbal and landing-target floods come from, each heard first
+# (a HEARTBEAT) before the stranger's forged ids fill the binding table; not 1/154, which
+# speaks from a port of its own here (the second component's fixes)
+COMPONENTS = [c for c in range(2, 251) if c != 154]
+COMPONENTS_HEARD_S = 20.3
+CAMERA_AT_S = (35.5, 65.5, 95.5, 125.5)  # each: 2 fresh camera_device_ids x 248 components
+CAMERA_INACTIVE_EVERY = 10  # and every 10th component one more, not ACTIVE: refused
+CAMERA_BLOCK = 0xFF000000  # | component << 8 | camera_device_id
+GIMBAL_AT_S = (45.5, 85.5, 135.5)  # each: 4 gimbal_device_ids x 248 components
+GIMBAL_FAILING_EVERY = 16  # every 16th with a failure flag: refused
+LANDING_AT_S = (55.5, 75.5, 115.5, 145.5)  # each: 2 fresh target_nums x 248 components
+LANDING_WITH_ATTITUDE = 2  # the first 2 before any ATTITUDE (refused), the rest after one
+LANDING_BLOCK = 0xFF020000  # | component << 8 | target_num
+LAST_FLOOD_S = max(LAST_FRESH_S, ADSB_FROM_S + ADSB_EVENTS, *CAMERA_AT_S, *LANDING_AT_S)
+
+
+def adsb_new(k: int) -> range:
+    """The fresh ICAO addresses of the ADS-B flood's second ``k``."""
+    if not 0 <= k < ADSB_EVENTS:
+        return range(0)
+    first = ADSB_FIRST_ICAO + k * ADSB_PER_EVENT
+    return range(first, first + ADSB_PER_EVENT)
+
+
+def adsb_twice(k: int) -> range:
+    """Those of second ``k`` sent again the second after: past initiation."""
+    return adsb_new(k)[::ADSB_TWICE_EVERY]
+
+
+def adsb_in_jump(k: int) -> bool:
+    """Whether second ``k``'s addresses (or their repeats, a second later) are placed in time
+    about the GPS jump, by the last fix before it: refused, many of them."""
+    return JUMP_S[0] - 1.0 <= ADSB_FROM_S + k < JUMP_S[1] + 1.0
+
+
+def fresh_keys(k: int) -> list[tuple[int, int]]:
+    """(component, id) of burst ``k`` of the camera or landing-target flood: 2 fresh ids."""
+    return [(c, i) for i in (2 * k, 2 * k + 1) for c in COMPONENTS]
 
 
 class Tap:
@@ -151,6 +221,11 @@ class Hostile:
     log: list[tuple[float, str]] = field(default_factory=list)  # (sim time, what) sent
     uav: Codec = field(default_factory=lambda: Codec(1, 1))  # on the UAV's path, its ids
     other: Codec = field(default_factory=lambda: Codec(1, 154))  # the second component
+    # the UAV's other components, on its path: cameras, gimbals, companions
+    components: dict[int, Codec] = field(
+        default_factory=lambda: {c: Codec(1, c) for c in COMPONENTS}
+    )
+    flood: Counter[str] = field(default_factory=Counter)  # frames of the standard inputs sent
 
     def __post_init__(self) -> None:
         rng = random.Random(11)
@@ -180,6 +255,16 @@ class Hostile:
         for k in range(FRESH_IDS_DATAGRAMS):
             e.append(Event(20.0 + 10 * k, "fresh target ids", functools.partial(self._fresh, k)))
         e.append(Event(170.6, "extreme measurements", self._extreme))
+        # the standard inputs on the UAV's path: fresh keys of every key space
+        e.append(Event(COMPONENTS_HEARD_S, "the UAV's components heard", self._components))
+        for k in range(ADSB_EVENTS + 1):  # the last: the last second's addresses again
+            e.append(Event(ADSB_FROM_S + k, "ADS-B addresses", functools.partial(self._adsb, k)))
+        for k, at in enumerate(CAMERA_AT_S):
+            e.append(Event(at, "camera tracks", functools.partial(self._cameras, k)))
+        for k, at in enumerate(GIMBAL_AT_S):
+            e.append(Event(at, "gimbals", functools.partial(self._gimbals, k)))
+        for k, at in enumerate(LANDING_AT_S):
+            e.append(Event(at, "landing targets", functools.partial(self._landing, k)))
         e.sort(key=lambda ev: ev.at_s)
 
     def _sender(self, send: Callable[[list[bytes]], object], *data: bytes) -> Callable[[], object]:
@@ -208,6 +293,82 @@ class Hostile:
         for i, kind in enumerate(hostile.EXTREMES):
             data.append(hostile.restamp(last, target_id=9001 + i, **hostile.EXTREMES[kind]))
         self.tap.inject(data)
+
+    def _target(self) -> hostile.Geodetic:
+        """Where the UAV's newest measurement puts the real target (from the fix before it)."""
+        t, raw = self.tap.measurements[-1]
+        fix = next((r for s, r in reversed(self.tap.fixes) if s <= t), self.tap.fixes[-1][1])
+        return hostile.target_geodetic(fix, raw)
+
+    def _components(self) -> None:
+        """A HEARTBEAT of each of the UAV's components, on its path: bound to its address."""
+        beat = hostile.heartbeat_message(dialect.MAV_TYPE_CAMERA)
+        self.tap.inject(hostile.pack([self.components[c].encode(beat) for c in COMPONENTS]))
+
+    def _adsb(self, k: int) -> None:
+        """Second ``k`` of the ADS-B flood, from the autopilot (1/1), about the target: the
+        second before's every 8th address again, 160 new ones, one of the tracker's own."""
+        where = self._target()
+        again, new = adsb_twice(k - 1), adsb_new(k)
+        frames = [
+            hostile.adsb_vehicle(self.uav, icao, hostile.about(where, icao))
+            for icao in (*again, *new)
+        ]
+        self.flood["ADSB_VEHICLE again"] += len(again)
+        self.flood["ADSB_VEHICLE"] += len(new)
+        if new:
+            frames.append(hostile.adsb_vehicle(self.uav, ADSB_OWN_ICAO + k, where))
+            self.flood["ADSB_VEHICLE own block"] += 1
+        self.tap.inject(hostile.pack(frames))
+
+    def _cameras(self, k: int) -> None:
+        """Burst ``k`` of CAMERA_TRACKING_GEO_STATUS: 2 fresh cameras on each component, about
+        the target, and on every 10th one a camera not tracking (not ACTIVE)."""
+        where = self._target()
+        frames = [
+            hostile.camera_geo_status(self.components[c], d, hostile.about(where, c * 256 + d))
+            for c, d in fresh_keys(k)
+        ]
+        inactive = [
+            hostile.camera_geo_status(self.components[c], 200 + k, where, tracking_status=0)
+            for c in COMPONENTS[::CAMERA_INACTIVE_EVERY]
+        ]
+        self.flood["CAMERA_TRACKING_GEO_STATUS"] += len(frames)
+        self.flood["CAMERA_TRACKING_GEO_STATUS not active"] += len(inactive)
+        self.tap.inject(hostile.pack(frames + inactive))
+
+    def _gimbals(self, k: int) -> None:
+        """Burst ``k`` of GIMBAL_DEVICE_ATTITUDE_STATUS: 4 fresh gimbal_device_ids on each
+        component, every 16th failing; the first burst with a ground rangefinder on each."""
+        ms = round(self.tap.sim_time_s * 1000)
+        pairs = [(c, d) for c in COMPONENTS for d in range(1 + 4 * k, 5 + 4 * k)]
+        failing = {"failure_flags": dialect.GIMBAL_DEVICE_ERROR_FLAGS_MOTOR_ERROR}
+        frames = [
+            hostile.gimbal_status(
+                self.components[c], d, ms, **(failing if i % GIMBAL_FAILING_EVERY == 0 else {})
+            )
+            for i, (c, d) in enumerate(pairs)
+        ]
+        n_failing = len(range(0, len(pairs), GIMBAL_FAILING_EVERY))
+        self.flood["GIMBAL_DEVICE_ATTITUDE_STATUS"] += len(frames) - n_failing
+        self.flood["GIMBAL_DEVICE_ATTITUDE_STATUS failing"] += n_failing
+        if k == 0:
+            frames += [hostile.ground_rangefinder(self.components[c], ms) for c in COMPONENTS]
+            self.flood["DISTANCE_SENSOR"] += len(COMPONENTS)
+        self.tap.inject(hostile.pack(frames))
+
+    def _landing(self, k: int) -> None:
+        """Burst ``k`` of LANDING_TARGET: 2 fresh target_nums on each component; from burst
+        LANDING_WITH_ATTITUDE on, after the autopilot's ATTITUDE about the newest fix."""
+        frames = []
+        if k >= LANDING_WITH_ATTITUDE:
+            ms = round(self.tap.sim_time_s * 1000)
+            frames += [hostile.attitude(self.uav, ms - 100), hostile.attitude(self.uav, ms + 100)]
+            self.flood["ATTITUDE"] += 2
+        targets = [hostile.landing_target(self.components[c], n) for c, n in fresh_keys(k)]
+        kind = "LANDING_TARGET" if k >= LANDING_WITH_ATTITUDE else "LANDING_TARGET, no ATTITUDE"
+        self.flood[kind] += len(targets)
+        self.tap.inject(hostile.pack(frames + targets))
 
     def follow(self) -> None:
         """Per new fix of the UAV: the second component's; per new measurement in [40, 70) s:
@@ -244,6 +405,7 @@ class Hostile:
         for t, what in self.log:
             kinds.setdefault(what, []).append(t)
         lines = [f"{w}: {len(ts)} x, t={ts[0]:.1f}..{ts[-1]:.1f} s" for w, ts in kinds.items()]
+        lines.append(f"standard inputs on the UAV's path: {dict(self.flood)}")
         lines.append(f"to serve: stranger {self.stranger.sent.get(self.serve_port, 0)}, "
                      f"1/154 {self.component.sent.get(self.serve_port, 0)} datagrams; to the "
                      f"station: {self.stranger.sent.get(self.station_port, 0)}")  # fmt: skip
@@ -359,21 +521,33 @@ def accounting(c: dict[str, Any] | None, sent: int, checks: Checks) -> None:
     )
 
 
-def real_estimates(serve_tlog: Path) -> dict[int, set[tuple[int, int, int]]]:
-    """What the tracker sent for target 1: time_usec -> {(lat, lon, update_count)}."""
-    out: dict[int, set[tuple[int, int, int]]] = {}
+Sent = tuple[int, int, int, int, int]  # an estimate: target_id, time_usec, lat, lon, update_count
+
+
+def tracker_estimates(serve_tlog: Path) -> list[Sent]:
+    """Every MAVTRACK_TRACK_ESTIMATE the tracker sent (its tlog), decoded once."""
+    out = []
     for _, raw in records(serve_tlog):
         if header(raw) != (TRACKER_IDS, TRACK_ESTIMATE_ID):
             continue
         m = hostile.decode_one(raw)
-        if m is not None and m.target_id == 1:
-            out.setdefault(int(m.time_usec), set()).add((m.lat, m.lon, m.update_count))
+        if m is not None:
+            out.append((m.target_id, int(m.time_usec), m.lat, m.lon, m.update_count))
     return out
 
 
-def delivered_rows(tmp_path: Path) -> dict[int, dict[str, str]]:
+def real_estimates(sent: list[Sent]) -> dict[int, set[tuple[int, int, int]]]:
+    """What the tracker sent for target 1: time_usec -> {(lat, lon, update_count)}."""
+    out: dict[int, set[tuple[int, int, int]]] = {}
+    for target_id, time_usec, lat, lon, n in sent:
+        if target_id == 1:
+            out.setdefault(time_usec, set()).add((lat, lon, n))
+    return out
+
+
+def delivered_rows(tmp_path: Path, estimates: list[Sent]) -> dict[int, dict[str, str]]:
     """The station's kept rows of target 1 that are the tracker's own, by time_usec."""
-    sent = real_estimates(tmp_path / "serve.tlog")
+    sent = real_estimates(estimates)
     out = {}
     for r in csv_rows(tmp_path / "station.csv"):
         if r["target_id"] != "1":
@@ -385,6 +559,120 @@ def delivered_rows(tmp_path: Path) -> dict[int, dict[str, str]]:
         ):
             out[t] = r
     return out
+
+
+def track_ids(estimates: list[Sent]) -> dict[int, int]:
+    """Each target id the tracker sent an estimate of (so it had a track), with the highest
+    update_count sent (2 and more: past initiation)."""
+    out: dict[int, int] = {}
+    for target_id, _, _, _, n in estimates:
+        out[target_id] = max(n, out.get(target_id, 0))
+    return out
+
+
+def eviction_floor(ids: dict[int, int], groups: Iterable[Iterable[int]]) -> int:
+    """The evictions the tracker must have counted: of each group's keys (of one key space,
+    all started within less than LOST_AFTER_S, so none aged out meanwhile), those that started
+    beyond the MAX_TRACKS its table holds."""
+    return sum(max(0, sum(k in ids for k in g) - MAX_TRACKS) for g in groups)
+
+
+def flood_groups() -> dict[str, list[list[int]]]:
+    """The keys (estimates' target ids) of each flood, in groups that :func:`eviction_floor`
+    may count: one per datagram of fresh target ids; ADSB_WINDOW seconds of ADS-B addresses
+    (their repeats a second later included: 7 s); one per burst of cameras and of the landing
+    targets that had an ATTITUDE."""
+    first = 10_000  # Hostile._fresh
+    assert ADSB_WINDOW + 1 < LOST_AFTER_S  # an ADS-B group's span, its repeats included
+    adsb = [
+        [ADSB_BLOCK | a for k in range(w, w + ADSB_WINDOW) for a in adsb_new(k)]
+        for w in range(0, ADSB_EVENTS, ADSB_WINDOW)
+    ]
+    return {
+        "target ids": [
+            list(range(first + 1_364 * k, first + 1_364 * (k + 1)))
+            for k in range(FRESH_IDS_DATAGRAMS)
+        ],
+        "ADS-B": adsb,
+        "camera": [
+            [CAMERA_BLOCK | c << 8 | d for c, d in fresh_keys(k)] for k in range(len(CAMERA_AT_S))
+        ],
+        "landing target": [
+            [LANDING_BLOCK | c << 8 | n for c, n in fresh_keys(k)]
+            for k in range(LANDING_WITH_ATTITUDE, len(LANDING_AT_S))
+        ],
+    }
+
+
+def named(c: dict[str, Any], kind: str, name: str) -> int:
+    """Frames rejected (``kind`` "rejected") or ignored as ``name``, over all sources."""
+    return sum(v[kind].get(name, 0) for v in c["sources"].values())
+
+
+def standard_floods(
+    c: dict[str, Any] | None, estimates: list[Sent], flood: Counter[str], checks: Checks
+) -> None:
+    """The standard inputs' floods: tracks started in each key space, evictions counted, the
+    refused frames counted by name, no internal error."""
+    if c is None:
+        checks.add("standard-input floods", False, "serve printed no final counters")
+        return
+    ids = track_ids(estimates)
+    groups = flood_groups()
+    started = {
+        space: (sum(k in ids for g in gs for k in g), sum(len(g) for g in gs))
+        for space, gs in groups.items()
+        if space not in ("target ids", "ADS-B")
+    }
+    # ADS-B has no time: placed by the UAV's fixes, which the GPS jump has the tracker refuse
+    seconds = {k: not adsb_in_jump(k) for k in range(ADSB_EVENTS)}
+    for name, outside in (("ADS-B", True), ("ADS-B in the GPS jump", False)):
+        keys = [ADSB_BLOCK | a for k, out in seconds.items() if out == outside for a in adsb_new(k)]
+        started[name] = (sum(k in ids for k in keys), len(keys))
+    twice = [ADSB_BLOCK | a for k, out in seconds.items() if out for a in adsb_twice(k)]
+    past = sum(ids.get(k, 0) >= 2 for k in twice)
+    refused = [
+        LANDING_BLOCK | c << 8 | n for k in range(LANDING_WITH_ATTITUDE) for c, n in fresh_keys(k)
+    ]
+    no_attitude_tracks = sum(k in ids for k in refused)
+    checks.add(
+        f"standard-input floods start tracks in their key spaces (>= {DELIVERED:.0%} of the "
+        "keys sent; ADS-B outside the GPS jump), ADS-B repeats get past initiation, "
+        "LANDING_TARGET without ATTITUDE none",
+        all(n >= DELIVERED * total for s, (n, total) in started.items() if "jump" not in s)
+        and past >= DELIVERED * len(twice)
+        and no_attitude_tracks == 0,
+        f"started (of sent): {started}; ADS-B past initiation {past} of {len(twice)}; "
+        f"tracks of LANDING_TARGET without ATTITUDE {no_attitude_tracks}",
+    )
+    floors = {space: eviction_floor(ids, gs) for space, gs in groups.items()}
+    evicted = c["lifecycle"].get("tracks_evicted", 0)
+    checks.add(
+        "floods counted: tracks_evicted >= the evictions each key space's floods force",
+        evicted >= sum(floors.values()) and floors["ADS-B"] > 0 and floors["camera"] > 0,
+        f"tracks_evicted {evicted}, at least {sum(floors.values())}: {floors}; "
+        f"expired initiating {c['lifecycle'].get('tracks_expired_initiating', 0)}",
+    )
+    expected = {
+        ("rejected", "adsb_own_output"): flood["ADSB_VEHICLE own block"],
+        ("rejected", "camera_tracking_not_active"): flood["CAMERA_TRACKING_GEO_STATUS not active"],
+        ("rejected", "gimbal_failure"): flood["GIMBAL_DEVICE_ATTITUDE_STATUS failing"],
+        ("rejected", "vehicle_no_attitude"): flood["LANDING_TARGET, no ATTITUDE"],
+        ("ignored", "distance_sensor_not_on_gimbal"): flood["DISTANCE_SENSOR"],
+    }
+    got = {name: (named(c, kind, name), sent) for (kind, name), sent in expected.items()}
+    checks.add(
+        f"floods refused by name: for each, >= {DELIVERED:.0%} of those sent and no more",
+        all(sent > 0 and DELIVERED * sent <= n <= sent for n, sent in got.values()),
+        f"(counted, sent): {got}",
+    )
+    internal = named(c, "rejected", "internal_error")
+    build = c["lifecycle"].get("estimate_build_errors", 0)
+    checks.add(
+        "no internal error, every estimate built",
+        internal == 0 and build == 0,
+        f"internal_error {internal}, estimate_build_errors {build}",
+    )
 
 
 def right_on_straight_leg(tmp_path: Path, rows: dict[int, dict[str, str]]) -> tuple[int, int]:
@@ -418,6 +706,12 @@ def heartbeat_gaps(serve_tlog: Path, since_usec: int) -> list[float]:
         if header(raw) == (TRACKER_IDS, HEARTBEAT_ID) and ts >= since_usec
     ]
     return [(b - a) * 1e-6 for a, b in itertools.pairwise(times)]
+
+
+def cpu_s(proc: Proc) -> float:
+    """The CPU time (user + system) the process has used, from /proc/PID/stat."""
+    fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def stderr_lines_max(proc: Proc) -> int:
@@ -471,6 +765,7 @@ def test_soak_hostile_link(tmp_path: Path) -> None:
                     break
             alive = serve.alive()
             hwm_soak_kb = serve.status_kb("VmHWM") if alive else None
+            serve_cpu_s = cpu_s(serve) if alive else math.nan
             if alive:
                 rss_max_kb = max(rss_max_kb, serve.status_kb("VmRSS"))
             sent = tap.sent + bad.sent_to_serve
@@ -500,7 +795,8 @@ def test_soak_hostile_link(tmp_path: Path) -> None:
         for rec in TlogReader(tmp_path / "uav.tlog")
         if rec.message.get_type() == TARGET_MEASUREMENT and rec.message.target_id == 1
     ]
-    rows = delivered_rows(tmp_path)
+    estimates = tracker_estimates(tmp_path / "serve.tlog")
+    rows = delivered_rows(tmp_path, estimates)
     n = sum(t in rows for t in measured)
     checks.add(
         f"the real target's estimates at the station for >= {DELIVERED:.0%} of its measurements",
@@ -534,6 +830,7 @@ def test_soak_hostile_link(tmp_path: Path) -> None:
     gaps = heartbeat_gaps(tmp_path / "serve.tlog", hostile_from_usec)
     print(
         f"HEARTBEAT gaps through the soak: {len(gaps)}, longest {max(gaps, default=math.nan):.2f} s"
+        f"; serve's CPU time {serve_cpu_s:.1f} s"
     )
     err_bytes = serve.stderr_path.stat().st_size
     longest = stderr_lines_max(serve)
@@ -551,12 +848,13 @@ def test_soak_hostile_link(tmp_path: Path) -> None:
     counters = serve.counters() if final_line else None
     tracks = None if counters is None else counters["tracks"]
     checks.add(
-        f"tracks aged out: at most {MAX_TRACKS_AT_END} left {DURATION_S - LAST_FRESH_S:g} s after "
-        "the last fresh target id",
+        f"tracks aged out: at most {MAX_TRACKS_AT_END} left {DURATION_S - LAST_FLOOD_S:g} s after "
+        "the last flood of fresh keys",
         tracks is not None and tracks <= MAX_TRACKS_AT_END,
         f"tracks at the end: {tracks}",
     )
     accounting(counters, sent, checks)
+    standard_floods(counters, estimates, bad.flood, checks)
 
     checked = time.monotonic()
     print(

@@ -352,6 +352,7 @@ def test_a_flood_of_gimbal_ids_is_bounded_and_the_vehicle_still_tracks() -> None
             refusal(p, codec, gimbal(2.0, gimbal_device_id=dev))
     pointing = p.vehicles[1].pointing
     assert len(pointing.gimbals) == 8 and pointing.gimbals_dropped == 40 * 16 - 8
+    assert p.counters()["gimbals_dropped"] == 40 * 16 - 8
     # with the gimbal named, the others are not kept: the flood between its samples is
     # ignored (counted) and cannot push it out
     p2 = flown(max_gimbals_per_vehicle=8, gimbal_component_id=1, gimbal_device_id=1)
