@@ -400,53 +400,37 @@ class TrackerPipeline:
         sender's clock is its own, so those, and LANDING_TARGET always (as ArduPilot takes it:
         its time_usec is often a companion computer's), are placed by :meth:`_input_time`."""
         v = self._vehicle(key[0], create=False, now_s=now_s, events=events)
-        own_clock = key[1] == self.cfg.ownship.component_id
         inputs = self.cfg.inputs
+        own_clock = key[1] == self.cfg.ownship.component_id  # ATTITUDE is from no other
+        sent_s = m.time_boot_ms * 1e-3 if own_clock and name != LANDING_TARGET else None
+        time_s = self._input_time(v, sent_s, 0.0, now_s)
+        if isinstance(time_s, str):
+            return time_s, []
+        assert v is not None
         if name == ATTITUDE:
             q = attitude_quat(m)
-            if isinstance(q, str):
-                return q, []
-            time_s = self._input_time(v, m.time_boot_ms * 1e-3, 0.0, now_s)
-            if isinstance(time_s, str):
-                return time_s, []
-            assert v is not None
-            return v.pointing.add_body(time_s, q), []
+            return (q if isinstance(q, str) else v.pointing.add_body(time_s, q)), []
         if name == GIMBAL:
             sample = gimbal_sample(m, key[1])
             if isinstance(sample, str):
                 return sample, []
-            sent_s = m.time_boot_ms * 1e-3 if own_clock else None
-            time_s = self._input_time(v, sent_s, 0.0, now_s)
-            if isinstance(time_s, str):
-                return time_s, []
-            assert v is not None
             return v.pointing.add_gimbal(time_s, sample), []
         if name == DISTANCE_SENSOR:
             rng = rangefinder_range(m, inputs)
             assert rng is not None  # any other rangefinder is ignored before
             if isinstance(rng, str):
                 return rng, []
-            sent_s = m.time_boot_ms * 1e-3 if own_clock else None
-            time_s = self._input_time(v, sent_s, 0.0, now_s)
-            if isinstance(time_s, str):
-                return time_s, []
-            assert v is not None
             paired = v.pointing.gimbal_at(time_s)
             if isinstance(paired, str):
                 return paired, []
             (comp, dev), q = paired
-            direction = rotate(q, BORESIGHT)
             track_key = InputKey("gimbal", (comp << 8) | dev)
-            sight = (direction, rng.value_m, rng.sigma_m, inputs.gimbal_angle_sigma_rad)
+            sight = (rotate(q, BORESIGHT), rng.value_m, rng.sigma_m, inputs.gimbal_angle_sigma_rad)
             return self._sighting(key, v, track_key, time_s, *sight, events)
         assert name == LANDING_TARGET
         target = landing_target(m, key[1], inputs)
         if isinstance(target, str):
             return target, []
-        time_s = self._input_time(v, None, 0.0, now_s)
-        if isinstance(time_s, str):
-            return time_s, []
-        assert v is not None
         los = v.pointing.line_of_sight(target, time_s)
         if isinstance(los, str):
             return los, []
