@@ -240,11 +240,15 @@ class TrackerPipeline:
         own = self.cfg.ownship
         history = OwnshipHistory(own.max_fixes, own.max_gap_s, own.max_extrapolation_s)
         tracks = TrackTables(self.cfg.track.max_tracks_per_vehicle)
-        pointing = Pointing(self.cfg.inputs, self.cfg.validation.restart_jump_s)
+        pointing = self._pointing_state()
         timeline = OwnshipTimeline(history, self.limits)
         v = self.vehicles[system_id] = Vehicle(timeline, tracks, pointing)
         v.last_heard_s = now_s
         return v
+
+    def _pointing_state(self) -> Pointing:
+        cfg = self.cfg
+        return Pointing(cfg.inputs, cfg.validation.restart_jump_s, cfg.ownship.component_id)
 
     def _evict_vehicle(self, now_s: float | None, events: list[Event]) -> bool:
         """Room for a new vehicle, if one may go: the least recently heard, once silent for
@@ -297,6 +301,7 @@ class TrackerPipeline:
             detail = f"clock from {decision.old_last_time_s:.3f}s to {fix.time_s:.3f}s"
             events.append(Event(kind, key, None, fix.time_s, detail))
             if decision.restart:  # another life of the sender: its targets start again
+                v.pointing = self._pointing_state()  # and its attitudes (another clock)
                 for track_key in v.tracks.clear():
                     target_id = wire_target_id(track_key)
                     events.append(Event("track_dropped", key, target_id, fix.time_s, "restart"))

@@ -8,7 +8,8 @@ around it or held from the nearest within ``inputs.max_attitude_age_s``. A gimba
 vehicle frame is turned to north when it is heard, by its ``delta_yaw`` or by ATTITUDE's yaw
 at its time. A range pairs with the gimbal ``inputs.gimbal_component_id`` /
 ``gimbal_device_id`` name, or with the one gimbal that has an attitude at its time (two with
-one: ``gimbal_ambiguous``, name one in the config). Gimbals are bounded in number per vehicle
+one: the autopilot's own report of its mount, if one of them is; else ``gimbal_ambiguous``,
+name one in the config). Gimbals are bounded in number per vehicle
 (``inputs.max_gimbals_per_vehicle``; the least recently heard goes).
 """
 
@@ -28,8 +29,11 @@ _SAMPLES: Final = 64  # per stream: 3 s of a 20 Hz ATTITUDE, more than any range
 
 
 class Pointing:
-    def __init__(self, inputs: InputsConfig, restart_jump_s: float) -> None:
+    def __init__(
+        self, inputs: InputsConfig, restart_jump_s: float, autopilot_component_id: int = 1
+    ) -> None:
         self.inputs = inputs
+        self.autopilot_component_id = autopilot_component_id
         self.restart_jump_s = restart_jump_s
         self.body = self._history()
         self.gimbals: OrderedDict[tuple[int, int], AttitudeHistory] = OrderedDict()
@@ -75,8 +79,11 @@ class Pointing:
                 reason = f"gimbal_{q}"
             else:
                 found.append((key, q))
-        if len(found) > 1:
-            return "gimbal_ambiguous"
+        if len(found) > 1:  # the autopilot's report of its mount (the gimbal manager's) first
+            own = [f for f in found if f[0][0] == self.autopilot_component_id]
+            if len(own) != 1:
+                return "gimbal_ambiguous"
+            return own[0]
         return found[0] if found else reason
 
     def line_of_sight(self, target: LandingTarget, time_s: float) -> tuple[Vec3, float] | str:

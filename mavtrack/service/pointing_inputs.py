@@ -11,7 +11,8 @@ two parts, at times of their own, and :mod:`.pointing` combines them.
   neither flag and no ``YAW_LOCK``) yaw is the vehicle's heading's, added from ``delta_yaw``
   (common.xml: ``q_earth = q_delta_yaw * q_vehicle``) or, when that is NaN, from ATTITUDE's yaw
   at the same time. Both flags set, a failure flag, or a quaternion that is not a rotation:
-  refused.
+  refused; of the failure flags, those that make the attitude wrong (encoder, power, motor,
+  software, comms, calibration running), not those at a limit or without a manager.
 - **DISTANCE_SENSOR**: a range along the gimbal's boresight, from the rangefinder named
   ``inputs.gimbal_rangefinder_id`` only (any other is a fixed rangefinder measuring the
   ground: ignored). ``current_distance`` (cm, a uint16: 655 m at most) outside the sensor's
@@ -69,6 +70,16 @@ _EARTH: Final = dialect.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
 _VEHICLE: Final = dialect.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
 _YAW_LOCK: Final = dialect.GIMBAL_DEVICE_FLAGS_YAW_LOCK
 _COVARIANCE_UNKNOWN: Final = 255  # DISTANCE_SENSOR.covariance's UINT8_MAX
+# the failures that make the reported attitude wrong; at a limit, or without a manager, the
+# gimbal still says where it points
+_ATTITUDE_FAILURES: Final = (
+    dialect.GIMBAL_DEVICE_ERROR_FLAGS_ENCODER_ERROR
+    | dialect.GIMBAL_DEVICE_ERROR_FLAGS_POWER_ERROR
+    | dialect.GIMBAL_DEVICE_ERROR_FLAGS_MOTOR_ERROR
+    | dialect.GIMBAL_DEVICE_ERROR_FLAGS_SOFTWARE_ERROR
+    | dialect.GIMBAL_DEVICE_ERROR_FLAGS_COMMS_ERROR
+    | dialect.GIMBAL_DEVICE_ERROR_FLAGS_CALIBRATION_RUNNING
+)
 # a line of sight this close to the image plane (89.9 deg off the camera's axis) says nothing
 _MAX_TAN: Final = math.tan(math.radians(89.9))
 
@@ -113,7 +124,7 @@ def attitude_quat(m: Message) -> Quat | str:
 
 def gimbal_sample(m: Message, component_id: int) -> GimbalSample | str:
     """GIMBAL_DEVICE_ATTITUDE_STATUS as a sample, or why it is not one."""
-    if int(m.failure_flags):
+    if int(m.failure_flags) & _ATTITUDE_FAILURES:
         return "gimbal_failure"
     flags = int(m.flags)
     if flags & _EARTH and flags & _VEHICLE:
@@ -165,6 +176,8 @@ def landing_target(m: Message, component_id: int, inputs: InputsConfig) -> Landi
         r = math.sqrt(x * x + y * y + z * z)
         if not r > 0.0:
             return "range_not_positive"
+        if r < inputs.min_accuracy_m:
+            return "range_below_limit"
         sigma = inputs.landing_target_distance_sigma_m
         return LandingTarget(key, kind, (x / r, y / r, z / r), Range(r, sigma), angle_sigma)
     ax, ay = float(m.angle_x), float(m.angle_y)
@@ -172,6 +185,8 @@ def landing_target(m: Message, component_id: int, inputs: InputsConfig) -> Landi
         return "not_finite"
     if not distance > 0.0:
         return "landing_target_no_distance"
+    if distance < inputs.min_accuracy_m:  # finer than any range resolution: not a range
+        return "range_below_limit"
     tx, ty = math.tan(ax), math.tan(ay)
     if abs(ax) >= math.pi / 2 or abs(ay) >= math.pi / 2 or max(abs(tx), abs(ty)) > _MAX_TAN:
         return "angle_out_of_range"

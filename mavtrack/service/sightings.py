@@ -9,7 +9,8 @@ values in, arrays out.
   project's own message is: the same reading gives the same track whichever path it came by.
   (A relative position ``r u`` with ``R = sr^2 u u^T + r^2 sa^2 (I - u u^T)`` was tried first:
   its R, taken at the measured range, weights short readings more and biased the track 0.8 m
-  short over 200 runs at 300 m, where range/bearing/elevation is unbiased.)
+  short over 200 runs at 300 m, where range/bearing/elevation is unbiased. It is kept within
+  5.7 deg of the vertical, where the bearing is no measurement.)
 """
 
 from __future__ import annotations
@@ -19,12 +20,13 @@ import math
 import numpy as np
 
 from mavtrack.attitude import Vec3
-from mavtrack.filter.measurement import Measurement, range_bearing_elevation
+from mavtrack.filter.measurement import Measurement, range_bearing_elevation, relative_position
 from mavtrack.frames import LocalFrame
 
 from .standard_inputs import GeoFix
 
 Array = np.ndarray
+NEAR_VERTICAL_COS = 0.1  # cos(84.3 deg): closer to the vertical, a position, not a bearing
 
 
 def _to_tracker(
@@ -56,15 +58,21 @@ def line_of_sight_measurement(
     """``range_m`` along the unit ``direction_ned`` (the observer's own NED) as the paper's
     range/bearing/elevation in the observer's level frame, the pointing error the same in every
     direction about the line of sight: elevation sigma ``sa``, bearing sigma ``sa / cos(el)``
-    (its cross-range ``r cos(el) sigma_b`` is ``r sa``), at most pi (within 0.1 deg of the
-    vertical for 0.33 deg: there the bearing says nothing and is weighted so)."""
+    (its cross-range ``r cos(el) sigma_b`` is ``r sa``). Within 5.7 deg of the vertical
+    (:data:`NEAR_VERTICAL_COS`: the bearing's sigma would pass ten times the pointing's, and
+    straight down the bearing is undefined and its linearization diverges the track) it is a
+    relative position ``r u`` with ``R = sr^2 u u^T + r^2 sa^2 (I - u u^T)`` instead."""
     n, e, d = direction_ned
     horizontal = math.hypot(n, e)
-    elevation = math.atan2(-d, horizontal)
-    bearing = math.atan2(e, n)
     cos_el = horizontal / math.sqrt(horizontal * horizontal + d * d)
-    bearing_sigma = min(math.pi, angle_sigma_rad / max(cos_el, angle_sigma_rad / math.pi))
-    z = np.array([range_m, bearing, elevation])
-    r = np.diag([range_sigma_m**2, bearing_sigma**2, angle_sigma_rad**2])
     lat, lon, _ = frame.to_geodetic(observer_enu_m)
+    if cos_el < NEAR_VERTICAL_COS:  # the bearing is no measurement there: a position
+        u = np.array([e, n, -d]) / math.sqrt(horizontal * horizontal + d * d)
+        along = np.outer(u, u)
+        r_local = range_sigma_m**2 * along + (range_m * angle_sigma_rad) ** 2 * (np.eye(3) - along)
+        z, r = _to_tracker(frame, lat, lon, range_m * u, r_local)
+        return relative_position(z, r)
+    bearing_sigma = angle_sigma_rad / cos_el
+    z = np.array([range_m, math.atan2(e, n), math.atan2(-d, horizontal)])
+    r = np.diag([range_sigma_m**2, bearing_sigma**2, angle_sigma_rad**2])
     return range_bearing_elevation(z, r, frame.rotation_to_local(lat, lon))

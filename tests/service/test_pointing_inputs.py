@@ -335,9 +335,10 @@ def test_a_body_camera_without_attitude_and_a_stale_gimbal_are_refused() -> None
 
 
 def test_two_gimbals_at_once_are_ambiguous_until_one_is_named() -> None:
+    two = Codec(1, 155)  # two gimbal devices, neither the autopilot's report of its mount
     for named, expect in ((None, "gimbal_ambiguous"), (154, None)):
         p = flown(gimbal_component_id=named)
-        assert refusal(p, UAV, gimbal(2.0)) == (None if named is None else "gimbal_not_configured")
+        assert refusal(p, two, gimbal(2.0)) == (None if named is None else "gimbal_not_configured")
         assert refusal(p, GIMBAL_DEV, gimbal(2.0)) is None
         assert refusal(p, UAV, distance(2.0)) == expect
 
@@ -374,3 +375,64 @@ def test_a_rangefinder_sigma_is_its_covariance_when_it_states_one() -> None:
             got.value_m, round(line_of_sight(1.0)[1], 2)
         )
     assert rangefinder_range(distance(1.0, id=0), inputs) is None
+
+
+def test_a_target_straight_below_a_level_vehicle_tracks() -> None:
+    """Precision landing's commonest case: angles 0 under a level vehicle, and a gimbal
+    pitched straight down: the bearing is undefined there (found diverging every second)."""
+    level = dict(roll=0.0, pitch=0.0)
+    for which in ("landing", "gimbal"):
+        p = pipeline()
+        out = []
+        for k in range(10 * 5 + 1):
+            t = k / 5
+            fix = frames(ownship_frame(UAV, t)) + frames(UAV.encode(attitude(t, **level)))
+            for f in fix:
+                assert p.handle(f, None, t).fused
+            if k % 5:
+                continue
+            if which == "landing":
+                msgs = [(COMPANION, landing(t, angle_x=0.0, angle_y=0.0, distance=50.0))]
+            else:
+                down = quat_of(dcm(0.0, -math.pi / 2, 0.0))
+                msgs = [(UAV, gimbal(t, q=down)), (UAV, distance(t, current_distance=5000))]
+            for codec, msg in msgs:
+                (f,) = frames(codec.encode(msg))
+                out.append(p.handle(f, None, t))
+        assert all(d.fused for d in out), {d.rejection for d in out}
+        below = observer_enu(10.0) + np.array([0.0, 0.0, -50.0])
+        est = [m for d in out for m in d.messages if m.get_type() == "MAVTRACK_TRACK_ESTIMATE"]
+        got = geodesy.geodetic_to_enu(
+            est[-1].lat * 1e-7, est[-1].lon * 1e-7, est[-1].alt_m, *ORIGIN
+        )
+        assert np.linalg.norm(np.asarray(got) - below) < 0.5  # the observer moves 20 m/s
+
+
+def test_gimbal_limits_are_not_failures_and_the_autopilots_mount_is_preferred() -> None:
+    p = flown()
+    at_limit = (
+        dialect.GIMBAL_DEVICE_ERROR_FLAGS_AT_YAW_LIMIT
+        | dialect.GIMBAL_DEVICE_ERROR_FLAGS_NO_MANAGER
+    )
+    assert refusal(p, UAV, gimbal(2.0, failure_flags=at_limit)) is None
+    # the gimbal device itself and the autopilot's report of it: the autopilot's is taken
+    assert refusal(p, GIMBAL_DEV, gimbal(2.0, gimbal_device_id=0)) is None
+    assert refusal(p, UAV, distance(2.0)) is None
+
+
+def test_tiny_ranges_are_refused_and_a_restart_forgets_the_attitudes() -> None:
+    p = flown()
+    tiny = landing(2.0, "ned_position", x=1e-20, y=0.0, z=1e-20)
+    assert refusal(p, COMPANION, tiny) == "range_below_limit"
+    assert refusal(p, COMPANION, landing(2.0, distance=1e-38)) == "range_below_limit"
+
+
+def test_a_sender_restart_forgets_its_attitudes() -> None:
+    p = flown(70)  # up 70 s, then it reboots: its boot clock from 0 again
+    assert len(p.vehicles[1].pointing.body) > 0
+    kinds = []
+    for k in range(12 * 5):  # the new timeline holds for confirm_s (10 s) before it counts
+        for f in frames(ownship_frame(UAV, k / 5)):
+            kinds += [e.kind for e in p.handle(f, None, 70.2 + k / 5).events]
+    assert "sender_restart" in kinds
+    assert len(p.vehicles[1].pointing.body) == 0  # its old attitudes went with its tracks
