@@ -34,6 +34,7 @@ from typing import Final
 
 import numpy as np
 
+from mavtrack.attitude import Quat, Vec3, conjugate, from_euler, multiply, rotate
 from mavtrack.mavlink import Message, dialect
 
 from .truth import Array
@@ -74,13 +75,13 @@ def pointing_events(
             events.append((t, _landing_target_body(t, float(r[k]), u, float(yaw_rad[k]))))
             continue
         j = k if form == "gimbal_distance_sensor" else max(k - 1, 0)  # where the gimbal points
-        q_vehicle = _q_yaw_pitch(_wrap(float(b[j]) - float(yaw_rad[k])), float(e[j]))
+        q_vehicle = from_euler(0.0, float(e[j]), _wrap(float(b[j]) - float(yaw_rad[k])))
         events.append((t, _gimbal_status(t, q_vehicle)))
         if form == "gimbal_distance_sensor":
             events.append((t, _distance_sensor(t, float(r[k]))))
             continue
-        q_earth = _q_mul(_q_yaw_pitch(float(yaw_rad[k]), 0.0), q_vehicle)
-        g = _dcm(q_earth).T @ u  # the line of sight in the gimbal frame
+        q_earth = multiply(from_euler(0.0, 0.0, float(yaw_rad[k])), q_vehicle)
+        g = np.array(rotate(conjugate(q_earth), _vec(u)))  # the line of sight, gimbal frame
         if g[0] <= 0.0:
             raise ValueError(f"the reading at {t} s is behind the gimbal's camera")
         events.append((t, _landing_target_angles(t, float(r[k]), g)))
@@ -102,7 +103,7 @@ def _attitude(t: float, yaw: float) -> Message:
     )
 
 
-def _gimbal_status(t: float, q_vehicle: Array) -> Message:
+def _gimbal_status(t: float, q_vehicle: Quat) -> Message:
     nan = float("nan")
     return dialect.MAVLink_gimbal_device_attitude_status_message(
         target_system=0,
@@ -121,7 +122,7 @@ def _gimbal_status(t: float, q_vehicle: Array) -> Message:
 
 
 def _landing_target_body(t: float, r: float, u: Array, yaw: float) -> Message:
-    p = r * (_dcm(_q_yaw_pitch(yaw, 0.0)).T @ u)  # NED -> body FRD (yaw only: level)
+    p = r * np.array(rotate(conjugate(from_euler(0.0, 0.0, yaw)), _vec(u)))  # NED -> body FRD
     return dialect.MAVLink_landing_target_message(
         time_usec=round(t * 1e6),
         target_num=0,
@@ -173,7 +174,7 @@ def _distance_sensor(t: float, r: float) -> Message:
     )
 
 
-# -- rotations (private: mavtrack.attitude will hold the shared ones) ---------------------
+# -- rotations (mavtrack.attitude holds the quaternions) ----------------------------------
 
 
 def _line_of_sight_ned(bearing: float, elevation: float) -> Array:
@@ -186,34 +187,5 @@ def _wrap(angle: float) -> float:
     return math.pi - (math.pi - angle) % (2.0 * math.pi)
 
 
-def _q_yaw_pitch(yaw: float, pitch: float) -> Array:
-    """q_z(yaw) ⊗ q_y(pitch): ZYX Euler angles with roll 0 (pitch up positive)."""
-    cy, sy = math.cos(yaw / 2.0), math.sin(yaw / 2.0)
-    cp, sp = math.cos(pitch / 2.0), math.sin(pitch / 2.0)
-    return np.array([cy * cp, -sy * sp, cy * sp, sy * cp])
-
-
-def _q_mul(a: Array, b: Array) -> Array:
-    """The Hamilton product a ⊗ b."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-
-
-def _dcm(q: Array) -> Array:
-    """The rotation matrix of the unit quaternion q: ``v_ned = C v_frame``."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+def _vec(u: Array) -> Vec3:
+    return (float(u[0]), float(u[1]), float(u[2]))
