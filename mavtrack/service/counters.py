@@ -52,7 +52,10 @@ class SourceTable:
     rest summed as "other" (so 65,536 forged ids cost one entry, not 65,536).
 
     A source in "other" that gets a frame fused takes a place of its own: the own entry fused
-    least recently is folded into "other" to make room.
+    least recently is folded into "other" to make room, never one in ``keep`` nor a vehicle's
+    own source (``vehicles``, kept by the pipeline while the vehicle is: at most
+    ``service.max_vehicles`` of them), so a flood from the vehicle's other components cannot
+    fold the autopilot's counters away.
     Every frame stays counted exactly once: ``received = fused + rejected + ignored`` holds for
     every entry and for "other".
     """
@@ -62,6 +65,7 @@ class SourceTable:
             raise ValueError(f"max_sources must be >= 1, got {max_sources}")
         self.max_sources = max_sources
         self.keep = keep  # always their own entry (the allowlist)
+        self.vehicles: set[tuple[int, int]] = set()  # and the vehicles' own (their ownship)
         self._own: dict[tuple[int, int], SourceCounters] = {}
         self.other = SourceCounters()
         self._fused_seq = 0
@@ -80,7 +84,7 @@ class SourceTable:
         own = self._own.get(key)
         if own is not None:
             return own
-        if len(self._own) < self.max_sources or key in self.keep:
+        if len(self._own) < self.max_sources or key in self.keep or key in self.vehicles:
             own = self._own[key] = SourceCounters()
             return own
         return self.other
@@ -94,7 +98,7 @@ class SourceTable:
         src.last_fused_seq = self._fused_seq
         if src is not self.other:
             return
-        victims = [k for k in self._own if k not in self.keep]
+        victims = [k for k in self._own if k not in self.keep and k not in self.vehicles]
         if not victims:
             return
         victim = min(victims, key=lambda k: self._own[k].last_fused_seq)

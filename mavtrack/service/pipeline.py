@@ -243,6 +243,7 @@ class TrackerPipeline:
         pointing = self._pointing_state()
         timeline = OwnshipTimeline(history, self.limits)
         v = self.vehicles[system_id] = Vehicle(timeline, tracks, pointing)
+        self.sources.vehicles.add((system_id, own.component_id))
         v.last_heard_s = now_s
         return v
 
@@ -266,6 +267,7 @@ class TrackerPipeline:
         if victim is None:
             return False
         v = self.vehicles.pop(victim)
+        self.sources.vehicles.discard((victim, self.cfg.ownship.component_id))
         self.lifecycle["vehicles_evicted"] += 1
         self.lifecycle["tracks_evicted"] += len(v.tracks)
         events.append(Event("vehicle_evicted", (victim, 0), None, math.nan))

@@ -454,3 +454,22 @@ def test_inputs_config_bounds() -> None:
         InputsConfig(adsb_horizontal_sigma_m=1e5)
     with pytest.raises(ValueError):
         InputsConfig(unknown=1)  # type: ignore[call-arg]
+
+
+def test_a_flood_of_fusing_components_does_not_fold_the_autopilots_counters() -> None:
+    """Cameras from 40 components of the vehicle, all fused, in a table of 8 sources: the
+    autopilot (the vehicle's ownship source) keeps its own entry throughout."""
+    from mavtrack.config import ServiceConfig
+
+    p = TrackerPipeline(TrackerConfig(service=ServiceConfig(max_sources=8)))
+    for k in range(5 * 5 + 1):
+        t = k / 5
+        for f in frames(ownship_frame(UAV, t)):
+            assert p.handle(f, None, t).fused
+        if k % 5 == 0:
+            for comp in range(100, 140):
+                assert send(p, Codec(1, comp), camera_msg(t), t)[0].fused
+    table = p.counters()["sources"]
+    assert table["1/1"]["received"] == table["1/1"]["fused"] == 26  # every fix, its own
+    assert len(table) == 8 + 1 and table["other"]["fused"] > 0  # the rest folded, counted
+    assert sum(s["received"] for s in table.values()) == 26 + 6 * 40
