@@ -11,6 +11,7 @@ from typing import Any, Final
 class SourceCounters:
     received: int = 0
     fused: int = 0
+    fused_by: Counter[str] = field(default_factory=Counter)  # by message: fused == the sum
     rejected: Counter[str] = field(default_factory=Counter)
     ignored: Counter[str] = field(default_factory=Counter)
     last_fused_seq: int = field(default=0, repr=False)  # for SourceTable's choice of room
@@ -23,6 +24,7 @@ class SourceCounters:
         return {
             "received": self.received,
             "fused": self.fused,
+            "fused_by": dict(sorted(self.fused_by.items())),
             "rejected": dict(sorted(self.rejected.items())),
             "ignored": dict(sorted(self.ignored.items())),
         }
@@ -89,12 +91,13 @@ class SourceTable:
             return own
         return self.other
 
-    def fused(self, key: tuple[int, int], src: SourceCounters) -> None:
+    def fused(self, key: tuple[int, int], src: SourceCounters, name: str = "") -> None:
         """Count a fused frame of ``key`` (counted as received in ``src``). A source in "other"
         takes the place of the own entry fused least recently (folded into "other"), so that
         the sources feeding the tracker now are the ones counted on their own."""
         self._fused_seq += 1
         src.fused += 1
+        src.fused_by[name] += 1
         src.last_fused_seq = self._fused_seq
         if src is not self.other:
             return
@@ -105,7 +108,11 @@ class SourceTable:
         _fold(self.other, self._own.pop(victim))
         self.other.received -= 1
         self.other.fused -= 1
-        self._own[key] = SourceCounters(received=1, fused=1, last_fused_seq=self._fused_seq)
+        self.other.fused_by[name] -= 1
+        self.other.fused_by += Counter()  # drops a count gone to 0
+        self._own[key] = SourceCounters(
+            received=1, fused=1, fused_by=Counter({name: 1}), last_fused_seq=self._fused_seq
+        )
 
     def values(self) -> list[SourceCounters]:
         return [*self._own.values(), self.other]
@@ -120,5 +127,6 @@ class SourceTable:
 def _fold(into: SourceCounters, counters: SourceCounters) -> None:
     into.received += counters.received
     into.fused += counters.fused
+    into.fused_by.update(counters.fused_by)
     into.rejected.update(counters.rejected)
     into.ignored.update(counters.ignored)

@@ -20,7 +20,7 @@ from mavtrack.mavlink.endpoints import (
 from .stream_links import SerialLink, TcpClientLink, TcpServerLink
 from .udp import Address, LinkCounters, UdpLink
 
-__all__ = ["Link", "describe_bound", "open_link"]
+__all__ = ["Link", "describe_bound", "describe_open", "open_link"]
 
 
 class Link(Protocol):
@@ -48,6 +48,8 @@ class Link(Protocol):
 
     def close(self) -> None: ...
 
+    async def aclose(self) -> None: ...
+
     async def __aenter__(self) -> Any: ...
 
     async def __aexit__(self, *exc: object) -> None: ...
@@ -67,10 +69,26 @@ async def open_link(endpoint: str | Endpoint, queue_size: int = 4096, **options:
 
 
 def describe_bound(link: Link, endpoint: str | Endpoint) -> str:
-    """The endpoint as bound, for the ``listening on ...`` line: a listener's real port (port 0
-    asked for an ephemeral one), the others as given."""
+    """The endpoint as bound: a listener's real port (port 0 asked for an ephemeral one), the
+    others as given."""
     ep = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
     if isinstance(ep, UdpEndpoint | TcpEndpoint) and ep.is_listener:
         host, port = link.local_address[:2]
         return str(type(ep)(ep.direction, str(host), int(port)))  # type: ignore[arg-type]
     return str(ep)
+
+
+def describe_open(link: Link, endpoint: str | Endpoint) -> str:
+    """What a process says on stderr once ``link`` is open, true to which way it goes:
+    ``listening on udpin:HOST:PORT`` or ``listening on tcpin:HOST:PORT`` for a listener (its
+    real port: what ``mavtrack.demo.LISTENING`` and the tests look for), ``connecting to
+    tcp:HOST:PORT`` for a TCP client (it connects in the background), ``sending to
+    udpout:HOST:PORT`` (or ``udpbcast:``) for a UDP sender, ``opened DEVICE at BAUD baud`` for
+    a serial device."""
+    ep = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
+    if isinstance(ep, SerialEndpoint):
+        return f"opened {ep.device} at {ep.baud} baud"
+    bound = describe_bound(link, ep)
+    if ep.is_listener:
+        return f"listening on {bound}"
+    return f"connecting to {bound}" if isinstance(ep, TcpEndpoint) else f"sending to {bound}"

@@ -182,7 +182,7 @@ class TrackerPipeline:
             detail = f"{type(exc).__name__}: {exc}"
             events.append(Event("internal_error", key, None, math.nan, detail))
         if reason is None:
-            self.sources.fused(key, src)
+            self.sources.fused(key, src, name)
         else:
             src.rejected[reason] += 1
         out: list[Message] = []

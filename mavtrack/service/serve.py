@@ -30,7 +30,7 @@ from mavtrack.mavlink.signing_state import SigningStateStore, open_store, save_a
 from .binding import Address
 from .clock import wall_usec
 from .heartbeat import heartbeat, send_heartbeats
-from .links import Link, describe_bound, open_link
+from .links import Link, describe_open, open_link
 from .pipeline import TrackerPipeline
 
 YIELD_EVERY = 64  # frames (or datagrams of junk) between yields to the loop (heartbeats, ...)
@@ -250,7 +250,7 @@ async def run_service(
             store = open_store(signing_state, service.codec, cfg.service.log_interval_s, _log)
             links = {"in": inbound, "out": outbound}
             port = inbound.local_address[1]
-            print(f"listening on {describe_bound(inbound, listen)}", file=sys.stderr, flush=True)
+            print(describe_open(inbound, listen), file=sys.stderr, flush=True)
             if signing_key is not None:
                 print(f"signing with key {signing_key.fingerprint}", file=sys.stderr, flush=True)
             if ready is not None:

@@ -25,10 +25,14 @@ The rules:
   connection after the first), ``connect_failures``, ``disconnects``. Waiting is said once an
   outage (not once a retry), on stderr by default (the ``notice`` option):
   ``waiting for HOST:PORT (connection refused), retrying``, then ``connected to HOST:PORT``.
-- **Frames sent while down** wait in a bounded queue (``send_queue_size``), oldest dropped
-  (``send_dropped_overflow``), and go out in order on the next connection; ``send`` returns
-  True for a queued frame (accepted). A peer that stops reading cannot grow the write buffer
-  without bound: beyond ``write_buffer_limit`` bytes a frame is dropped (``send_dropped_slow``).
+- **Frames sent while down** (``tcp:``, serial) wait in a bounded queue (``send_queue_size``),
+  oldest dropped (``send_dropped_overflow``), and go out in order on the next connection;
+  ``send`` returns True for a queued frame (accepted). **A tcpin with no client** drops them
+  instead (``frames_dropped_no_client``; ``send`` returns False, as udpin's before it has a
+  peer), as MAVProxy's does: what was meant for a client that is gone is stale for the next
+  one, which gets only what is sent once it is connected. A peer that stops reading cannot
+  grow the write buffer without bound: beyond ``write_buffer_limit`` bytes a frame is dropped
+  (``send_dropped_slow``).
 - **tcpin: one client at a time, the newest replaces the one before** (``clients_replaced``).
   pymavlink's tcpin serves the first client until its socket fails, so a half-dead connection
   (a vehicle that lost power without a FIN) would lock the real one out; here the reconnecting
@@ -98,6 +102,7 @@ class StreamCounters(LinkCounters):
     send_queued: int = 0  # frames queued while down (sent later, or dropped below)
     send_dropped_overflow: int = 0  # the oldest queued frame dropped, the queue being full
     send_dropped_slow: int = 0  # the peer did not read: the write buffer was over its limit
+    frames_dropped_no_client: int = 0  # tcpin: sent while no client was connected
     partial_frames_discarded: int = 0  # a frame cut off by a drop
 
 
@@ -105,6 +110,7 @@ class StreamLink(ReceivingLink):
     """What the three stream links share: the framer, the queues, the counters, the writer."""
 
     counters: StreamCounters
+    _queue_while_down = True  # frames sent while down wait for the next connection
 
     def __init__(
         self,
@@ -150,13 +156,16 @@ class StreamLink(ReceivingLink):
         return None  # TCP and a tty do not drop: the sender is held back instead
 
     def send(self, data: bytes) -> bool:
-        """Write one frame; while down, queue it (bounded, oldest dropped). False if closed or
-        the peer is not reading (counted)."""
+        """Write one frame; while down, queue it (bounded, oldest dropped), or on a tcpin drop
+        it. False (counted) if closed, the peer is not reading, or a tcpin has no client."""
         if self._closed:
             self.counters.send_errors += 1
             return False
         writer = self._writer
         if writer is None or writer.is_closing():
+            if not self._queue_while_down:
+                self.counters.frames_dropped_no_client += 1
+                return False
             if len(self._out) >= self._send_queue_size:
                 self._out.popleft()
                 self.counters.send_dropped_overflow += 1
@@ -305,7 +314,10 @@ class TcpClientLink(StreamLink):
 
 
 class TcpServerLink(StreamLink):
-    """``tcpin:HOST:PORT``: listen; one client at a time, the newest replaces the old."""
+    """``tcpin:HOST:PORT``: listen; one client at a time, the newest replaces the old; while
+    none is connected, frames sent are dropped (``frames_dropped_no_client``), not queued."""
+
+    _queue_while_down = False
 
     def __init__(self, endpoint: TcpEndpoint, queue_size: int = 4096, **options: Any) -> None:
         if not endpoint.is_listener:

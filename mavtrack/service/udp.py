@@ -210,6 +210,11 @@ class UdpLink(ReceivingLink):
         if self._transport is not None:
             self._transport.close()
 
+    async def aclose(self) -> None:
+        """:meth:`close`, nothing more to wait for (asyncio's close still sends the datagrams
+        it buffered); the async close every link has, so its owner need not ask which it holds."""
+        self.close()
+
     async def __aenter__(self) -> UdpLink:
         return self
 

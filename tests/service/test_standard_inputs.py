@@ -471,5 +471,9 @@ def test_a_flood_of_fusing_components_does_not_fold_the_autopilots_counters() ->
                 assert send(p, Codec(1, comp), camera_msg(t), t)[0].fused
     table = p.counters()["sources"]
     assert table["1/1"]["received"] == table["1/1"]["fused"] == 26  # every fix, its own
+    assert table["1/1"]["fused_by"] == {"GLOBAL_POSITION_INT": 26}
+    for entry in table.values():  # each input its own count, and they add up
+        assert sum(entry["fused_by"].values()) == entry["fused"]
+    assert table["other"]["fused_by"] == {"CAMERA_TRACKING_GEO_STATUS": table["other"]["fused"]}
     assert len(table) == 8 + 1 and table["other"]["fused"] > 0  # the rest folded, counted
     assert sum(s["received"] for s in table.values()) == 26 + 6 * 40

@@ -94,6 +94,9 @@ def test_each_form_tracks_the_target_as_the_project_message_does(own, where, for
     assert not np.isnan(pos_own).any() and not np.isnan(pos).any()  # every reading an estimate
     assert set(src_own["rejected"]) <= {"outlier"} and set(src["rejected"]) <= {"outlier"}
     assert sum(src["rejected"].values()) <= 1 and src["fused"] >= 3 * n - 1
+    # each message of the form counted as fused under its own name
+    sent = {str(m.get_type()) for _, m in plan(cfg, 4, sensor_messages=form).events}
+    assert set(src["fused_by"]) == sent - {"GPS_RAW_INT"}  # ignored: not the ownship's source
     late = STRAIGHT[where]
     err_own, err = errors(cfg, pos_own)[late], errors(cfg, pos)[late]
     rms_own, rms = (float(np.sqrt(np.mean(e**2))) for e in (err_own, err))
