@@ -121,7 +121,8 @@ def test_each_standard_input_tracks_live_and_in_replay(tmp_path: Path, form: str
     assert set(src["rejected"]) <= {"outlier", *edges}, src["rejected"]
     assert all(src["rejected"].get(k, 0) <= (form == "adsb") for k in edges), src["rejected"]
     assert serve["lifecycle"].get("estimate_build_errors", 0) == 0
-    n = int(ADSB_S if form in ("adsb", "mavtrack:near30") else SHORT_DURATION_S)  # 1 Hz
+    readings = int(ADSB_S if form in ("adsb", "mavtrack:near30") else SHORT_DURATION_S) + 1
+    n = readings - sum(src["rejected"].get(k, 0) for k in edges)  # 1 Hz, but ADS-B's edges
     assert serve["estimates_sent"] >= n  # every reading an estimate (and coasting ones)
     conv = before(station)
     print(f"{form}: live estimates {serve['estimates_sent']}, converged before the turn: {conv}")
@@ -129,6 +130,7 @@ def test_each_standard_input_tracks_live_and_in_replay(tmp_path: Path, form: str
     assert conv["converged_fraction"] == 1.0 and conv["median_s"] is not None, conv
     print(f"{form}: replay of the sim's tlog: {replay['messages_by_type']}, "
           f"{len(replay['estimates'])} estimates")  # fmt: skip
-    assert len(replay["estimates"]) >= n
     rsrc = replay["counters"]["sources"]["1/1"]
-    assert set(rsrc["rejected"]) <= {"outlier", "ownship_fix_stale", "ownship_before_history"}
+    assert set(rsrc["rejected"]) <= {"outlier", *edges}, rsrc["rejected"]
+    assert all(rsrc["rejected"].get(k, 0) <= (form == "adsb") for k in edges), rsrc["rejected"]
+    assert len(replay["estimates"]) >= readings - sum(rsrc["rejected"].get(k, 0) for k in edges)
