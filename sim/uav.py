@@ -55,7 +55,7 @@ class _Sender:
     def send(self, message: Message) -> bool:
         packet = self.codec.encode(message)
         if not self.link.send(packet):
-            return False  # counted by the link (send_errors / send_without_peer)
+            return False  # counted by the link (send_errors, send_without_peer, ...)
         self.sent[str(message.get_type())] += 1
         if self.tlog is not None:
             self.tlog.write(wall_usec(), packet)
@@ -113,7 +113,7 @@ async def run_uav(
     stop: asyncio.Event | None = None,
     signing_key: SigningKey | None = None,
 ) -> dict[str, Any]:
-    """Fly ``plan`` over the UDP link ``out`` (e.g. ``udpout:127.0.0.1:14560``); counters back.
+    """Fly ``plan`` over the link ``out`` (e.g. ``udpout:127.0.0.1:14560``); counters back.
 
     Sim time ``t`` is sent at wall ``start + t / speed``. HEARTBEATs go out every
     ``heartbeat_interval_s`` of wall time from their own task, and once more after the last
@@ -152,9 +152,11 @@ async def run_uav(
         sender.send(heartbeat())  # the final heartbeat
         wall_duration_s = loop.time() - start
     finally:
-        link.close()
-        if tlog is not None:
-            tlog.close()
+        try:
+            await link.aclose()  # TCP, serial: what was written goes out before it closes
+        finally:
+            if tlog is not None:
+                tlog.close()
     lc = link.counters
     return {
         "messages_sent": dict(sorted(sender.sent.items())),
@@ -162,6 +164,8 @@ async def run_uav(
         "bytes_sent": lc.bytes_sent,
         "send_errors": lc.send_errors,
         "send_without_peer": lc.send_without_peer,
+        # a tcpin with no client drops what is sent (the other links have no such counter)
+        "frames_dropped_no_client": getattr(lc, "frames_dropped_no_client", 0),
         "tlog_records": tlog.records_written if tlog is not None else 0,
         "events_planned": len(plan.events),
         "events_sent": progress.events_sent,

@@ -3,7 +3,9 @@
 Receives MAVLink 2 on one link (the UAV's ownship positions and target measurements; UDP, TCP
 or serial, see :mod:`mavtrack.service.links`),
 runs the pipeline, sends every estimate (MAVTRACK_TRACK_ESTIMATE and ADSB_VEHICLE) on another,
-and says HEARTBEAT on both once a second as an onboard computer. Tasks run in one TaskGroup;
+and says HEARTBEAT on both once a second as an onboard computer. What comes back on the output
+link (the station's HEARTBEATs) is read, counted by message type (``out_received``) and dropped,
+so that link's receive queue never fills. Tasks run in one TaskGroup;
 SIGINT and SIGTERM stop it cleanly: what is queued is processed, the tlog is closed on a record
 boundary, and the counters are printed. Every ``counters_interval_s`` the counters go out as a
 JSON line on stderr and as MAVTRACK_SERVICE_COUNTERS on both links; rejections and track events
@@ -83,6 +85,12 @@ class TrackerService:
         self._clock_s: Callable[[], float] = clock_s if clock_s is not None else time.monotonic
         self.tlog_errors = 0
         self.started_s = self._clock_s()
+        # what comes back on the output link: decoded by a codec of its own (the input's
+        # counters and signing streams stay the input's), counted, dropped; not verified, as
+        # nothing in it is acted on
+        self._out_codec = Codec(cfg.service.system_id, cfg.service.component_id)
+        self.out_packets = 0
+        self.out_messages: Counter[str] = Counter()
 
     def encode(self, message: Message) -> bytes:
         raw = self.codec.encode(message)
@@ -126,6 +134,11 @@ class TrackerService:
                 self.log.log(f"decode:{reason}", f"rejected {n} x {reason} (decode)", now_s)
         return result.frames
 
+    def discard_output_packet(self, data: bytes) -> None:
+        """One packet that came back on the output link: counted by message type, dropped."""
+        self.out_packets += 1
+        self.out_messages.update(f.name for f in self._out_codec.decode(data).frames)
+
     def process_frame(self, frame: Frame, address: Address | None, out: Link) -> bool:
         """Run one frame through the pipeline and send what it gives; True if it was fused
         (its sender is one a ``udpin`` link may answer)."""
@@ -158,6 +171,11 @@ class TrackerService:
             "decode_rejected": self.codec.rejected_total.nonzero(),
             "encode_errors": dict(sorted(self.encode_errors.items())),
             "tlog_errors": self.tlog_errors,
+            "out_received": {
+                "packets": self.out_packets,
+                "messages": dict(sorted(self.out_messages.items())),
+                "decode_rejected": self._out_codec.rejected_total.nonzero(),
+            },
             **self.pipeline.counters(),
             "links": {name: vars(link.counters) for name, link in links.items()},
         }
@@ -195,6 +213,18 @@ async def _receive(service: TrackerService, inbound: Link, outbound: Link) -> No
             service.answer(inbound, address)  # the sender of a fused frame, not a stranger
         if n % YIELD_EVERY == 0:
             await asyncio.sleep(0)
+
+
+async def _drain(service: TrackerService, outbound: Link) -> None:
+    """Read what comes back on the output link (the station's HEARTBEATs), count and drop it:
+    unread, it would fill the link's queue and count as ``datagrams_dropped_overflow``."""
+    n = 0
+    while True:
+        data, _ = await outbound.recv()
+        service.discard_output_packet(data)
+        n += 1
+        if n % YIELD_EVERY == 0:
+            await asyncio.sleep(0)  # a flood on it cannot hold the loop either
 
 
 async def _report(service: TrackerService, links: dict[str, Link], interval_s: float) -> None:
@@ -264,6 +294,7 @@ async def run_service(
                 async with asyncio.TaskGroup() as tg:
                     tasks = [
                         tg.create_task(_receive(service, inbound, outbound)),
+                        tg.create_task(_drain(service, outbound)),
                         tg.create_task(
                             send_heartbeats(
                                 service.encode, hb, send_both, cfg.service.heartbeat_interval_s
@@ -283,6 +314,9 @@ async def run_service(
                 while inbound.pending():
                     data, address = await inbound.recv()
                     service.process_datagram(data, outbound, address)
+                while outbound.pending():
+                    data, _ = await outbound.recv()
+                    service.discard_output_packet(data)
                 if store is not None:  # after the last queued datagram: nothing accepted is lost
                     _save_signing_state(store, service)
             return service.counters(links)

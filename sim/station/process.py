@@ -16,7 +16,7 @@ from mavtrack.mavlink.signing import SigningKey
 from mavtrack.mavlink.signing_state import DEFAULT_SAVE_INTERVAL_S, SigningStateError, open_store
 from mavtrack.service.binding import FixedAddress, SourceKey, parse_source
 from mavtrack.service.clock import wall_usec
-from mavtrack.service.links import describe_bound, open_link
+from mavtrack.service.links import describe_bound, describe_open, open_link
 
 from .csv_out import EstimateCsvWriter
 from .outcome import final_outcome, leaf_messages
@@ -55,7 +55,8 @@ async def run_station(
     or the figures failed (the truth file is read only then: the simulated UAV may write it
     after the station started). A bad ``listen`` string raises ValueError, a port in use
     OSError.
-    ``on_listening`` is called with the bound endpoint (``udpin:HOST:PORT``) once listening.
+    ``on_listening`` is called with the bound endpoint (``udpin:HOST:PORT``) once the link is
+    open (listening, or for ``tcp:`` connecting in the background).
     ``trackers`` (``SYS/COMP[@HOST[:PORT]]``, HOST an IP address; a bad one raises
     ValueError): the only sources whose estimates are recorded; none: the first source heard
     with a valid estimate. ``target_id``: score that target; without it every target with
@@ -79,7 +80,7 @@ async def run_station(
         raise ValueError(f"target_id must be a uint32, got {target_id}")
     station = Station(gap_s=gap_s, codec=codec, trackers=_parse_trackers(trackers))
     store = open_store(signing_state, codec, SIGNING_STATE_LOG_INTERVAL_S, log)
-    with contextlib.ExitStack() as files:
+    async with contextlib.AsyncExitStack() as files:
         csv_writer = (
             files.enter_context(EstimateCsvWriter(csv_path)) if csv_path is not None else None
         )
@@ -88,10 +89,10 @@ async def run_station(
             Path(tlog_path).parent.mkdir(parents=True, exist_ok=True)
             tlog = files.enter_context(TlogWriter(tlog_path))
         link = await open_link(listen)
-        files.callback(link.close)
+        files.push_async_callback(link.aclose)  # TCP, serial: what was written goes out
         session = Session(link, station, csv_writer, tlog, show_interval_s)
         bound = describe_bound(link, listen)
-        print(f"listening on {bound}", file=sys.stderr, flush=True)
+        print(describe_open(link, listen), file=sys.stderr, flush=True)
         if on_listening is not None:
             on_listening(bound)
         await session.serve(stop, idle_exit_s, store, signing_state_interval_s)

@@ -5,15 +5,20 @@ from __future__ import annotations
 import asyncio
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pytest
 
 from mavtrack.config import FilterConfig, TrackerConfig
 from mavtrack.mavlink import Codec, TlogReader
 from mavtrack.replay import replay
+from mavtrack.service import serve
+from mavtrack.service.links import Link, open_link
 from mavtrack.service.serve import run_service
 from mavtrack.service.udp import UdpLink
 from tests.service.conftest import measurement_frame, ownship_frame
+from tests.service.test_stream_links import heartbeat, until
 
 SECONDS = 40
 
@@ -92,3 +97,58 @@ def test_serve_over_udp_and_replay_equals_live(tmp_path: Path) -> None:
     # and the comparison can tell: another filter setting does not match the recording
     other = TrackerConfig(filter=FilterConfig(sigma_w_mps2=0.2))
     assert replay(tlog, other).matches_recording is False
+
+
+# -- what comes back on the output link is read, counted and dropped --------------------------
+
+
+async def _station_talks_back(monkeypatch: pytest.MonkeyPatch) -> tuple[dict[str, Any], int, int]:
+    """A station that sends serve's output link more HEARTBEATs than its receive queue holds,
+    a burst at a time, each burst let in (the link counted it) before the next: the kernel
+    never drops, so only the service's reading decides whether the queue overflows."""
+    opened: list[Link] = []
+
+    async def recording(endpoint: str, *args: Any, **kwargs: Any) -> Link:
+        link = await open_link(endpoint, *args, **kwargs)
+        opened.append(link)
+        return link
+
+    monkeypatch.setattr(serve, "open_link", recording)
+    stop = asyncio.Event()
+    ready: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+    async with await UdpLink.open("udpin:127.0.0.1:0") as station:
+        out = f"udpout:127.0.0.1:{station.local_address[1]}"
+        service = asyncio.create_task(
+            run_service(TrackerConfig(), "udpin:127.0.0.1:0", out, stop=stop, ready=ready)
+        )
+        await asyncio.wait_for(ready, 5)
+        outbound = opened[1]
+        bound = outbound._queue_size  # type: ignore[attr-defined]  # the receive queue's
+        _, sender = await asyncio.wait_for(station.recv(), 5)  # the service's first HEARTBEAT
+        station.answer(sender)  # the output link's socket: the station answers it
+        codec, n, burst = Codec(255, 190), bound + 1000, 100
+        sent = 0
+        while sent < n:
+            for _ in range(min(burst, n - sent)):
+                assert station.send(heartbeat(codec))
+                sent += 1
+            await until(lambda s=sent: outbound.counters.datagrams_received == s, "the burst")
+        stop.set()
+        counters = await asyncio.wait_for(service, 5)
+    return counters, n, bound
+
+
+def test_serve_reads_what_comes_back_on_its_output_link(monkeypatch: pytest.MonkeyPatch) -> None:
+    counters, n, bound = asyncio.run(_station_talks_back(monkeypatch))
+    assert n > bound
+    out = counters["links"]["out"]
+    assert out["datagrams_received"] == n
+    assert out["datagrams_dropped_overflow"] == 0  # read as it came, never left to pile up
+    assert out["datagrams_dropped_kernel"] in (0, None)  # None where /proc/net/udp is not
+    assert counters["out_received"] == {
+        "packets": n,
+        "messages": {"HEARTBEAT": n},
+        "decode_rejected": {},
+    }
+    # and none of it is taken for the tracker's input
+    assert counters["datagrams"] == 0 and counters["frames"] == 0

@@ -104,6 +104,8 @@ def test_a_tcp_client_waits_says_so_once_and_stops_cleanly_on_sigterm(
     err = proc.stderr()
     for line in lines:
         assert err.count(line) == 1, err  # once, not once a retry
+    if name != "sim":  # the input link connects out: it is not said to listen
+        assert f"connecting to tcp:127.0.0.1:{free[0]}" in err and "listening on" not in err, err
     final = proc.counters()
     if name == "station":
         assert final["link"]["connections"] == 0 and final["link"]["connect_failures"] >= 1
@@ -115,6 +117,7 @@ async def _tracker_side(port: int, n: int) -> list[str]:
     """Listen on ``port`` (the station is already trying it), send ``n`` estimates as the
     tracker does, wait for the station's HEARTBEAT back, then hang up."""
     done: asyncio.Future[list[str]] = asyncio.get_running_loop().create_future()
+    listening: asyncio.Future[asyncio.Server] = asyncio.get_running_loop().create_future()
 
     async def client(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         codec = Codec(*TRACKER_IDS)
@@ -124,11 +127,15 @@ async def _tracker_side(port: int, n: int) -> list[str]:
         try:
             names = await read_frames(reader, 1)  # the station answers its tracker
         finally:
+            # stop listening before the hang-up: the station reconnects at once, and must be
+            # refused (a second connection would get the estimates again), however slow we are
+            (await listening).close()
             writer.close()
         if not done.done():
             done.set_result(names)
 
     server = await asyncio.start_server(client, "127.0.0.1", port, reuse_address=True)
+    listening.set_result(server)
     try:
         return await asyncio.wait_for(done, DEADLINE_S)
     finally:

@@ -9,6 +9,7 @@ import asyncio
 import contextlib
 import errno
 import os
+import re
 import termios
 from collections import Counter
 from collections.abc import Callable
@@ -18,13 +19,18 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mavtrack.config import TrackerConfig
+import sim.station.process
+import sim.uav
+from mavtrack.config import ScenarioConfig, TrackerConfig
+from mavtrack.demo import LISTENING
 from mavtrack.mavlink import Codec, SerialEndpoint, TcpEndpoint, dialect
 from mavtrack.mavlink.stream import StreamFramer
-from mavtrack.service.links import open_link
+from mavtrack.service.links import Link, describe_open, open_link
 from mavtrack.service.serve import run_service
 from mavtrack.service.stream_links import SerialLink, TcpClientLink, TcpServerLink
 from mavtrack.service.udp import UdpLink
+from sim.uav_plan import plan
+from tests.integration.test_uav_udp import short_scenario
 from tests.service.conftest import measurement_frame, ownship_frame
 
 DEADLINE_S = 10.0
@@ -195,6 +201,7 @@ def test_tcp_client_reconnects_after_the_server_restarts_and_counts_it() -> None
     assert c["connections"] == 2 and c["reconnects"] == 1 and c["disconnects"] == 1
     assert c["connect_failures"] >= 2
     assert c["send_queued"] == 5 and c["send_dropped_overflow"] == 2
+    assert c["frames_dropped_no_client"] == 0  # a client queues while down, never drops so
     assert c["datagrams_sent"] == 1 + 3 and c["datagrams_received"] == 2
 
 
@@ -268,6 +275,34 @@ def test_tcpin_the_newest_client_replaces_the_old() -> None:
     c, eof, names = asyncio.run(_second_client())
     assert eof == b"" and names == ["HEARTBEAT"]
     assert c["clients_replaced"] == 1 and c["reconnects"] == 1
+
+
+# -- tcpin: what is sent while no client is connected is dropped, not kept for the next ------
+
+
+async def _tcpin_without_a_client() -> tuple[dict[str, Any], list[bool], list[bytes], list[bytes]]:
+    link = await TcpServerLink.open(TcpEndpoint("tcpin", "127.0.0.1", 0))
+    ours = Codec(1, 191)  # each frame its own sequence number: the stale ones are told apart
+    before = [heartbeat(ours) for _ in range(5)]
+    accepted = [link.send(frame) for frame in before]  # nobody connected yet
+    reader, writer = await asyncio.open_connection("127.0.0.1", link.local_address[1])
+    try:
+        await asyncio.wait_for(link.connected.wait(), DEADLINE_S)  # the link has its client
+        after = [heartbeat(ours) for _ in range(3)]
+        accepted += [link.send(frame) for frame in after]
+        await link.aclose()  # what was written goes out, then the connection closes
+        data = await asyncio.wait_for(reader.read(), DEADLINE_S)  # every byte, up to EOF
+    finally:
+        writer.close()
+    return vars(link.counters).copy(), accepted, list(StreamFramer().feed(data)), after
+
+
+def test_tcpin_drops_what_is_sent_with_no_client_and_the_next_client_gets_only_the_new() -> None:
+    c, accepted, received, after = asyncio.run(_tcpin_without_a_client())
+    assert accepted == [False] * 5 + [True] * 3  # dropped, as udpin's before it has a peer
+    assert c["frames_dropped_no_client"] == 5 and c["send_queued"] == 0
+    assert received == after  # nothing stale: only what was sent once it was connected
+    assert c["datagrams_sent"] == 3 and c["connections"] == 1
 
 
 # -- serial: a pseudo-terminal pair -------------------------------------------------------
@@ -430,9 +465,117 @@ def test_closing_tcpin_with_a_client_connected_logs_no_error(
         link = await open_link("tcpin:127.0.0.1:0")
         _, writer = await asyncio.open_connection("127.0.0.1", link.local_address[1])
         await until(lambda: link.counters.connections == 1, "the client")
-        link.close()  # not awaited, as the station closes it; asyncio.run cancels the rest
+        link.close()  # not awaited (close, not aclose); asyncio.run cancels the rest
         writer.close()
         return link.counters.connections
 
     assert asyncio.run(go()) == 1
     assert not [r for r in caplog.records if r.name == "asyncio" and r.levelname == "ERROR"]
+
+
+# -- the line a process says once its link is open ------------------------------------------
+
+
+async def _opening_lines(device: str) -> tuple[list[str], int]:
+    probe = await asyncio.start_server(lambda r, w: None, "127.0.0.1", 0)
+    closed = probe.sockets[0].getsockname()[1]  # nobody listens there once the probe is gone
+    probe.close()
+    await probe.wait_closed()
+    endpoints = ["udpin:127.0.0.1:0", "tcpin:127.0.0.1:0", "udpout:127.0.0.1:9",
+                 f"tcp:127.0.0.1:{closed}", f"{device},57600"]  # fmt: skip
+    lines = []
+    for endpoint in endpoints:
+        async with await open_link(endpoint, notice=lambda line: None, **FAST) as link:
+            lines.append(describe_open(link, endpoint))
+    return lines, closed
+
+
+def test_a_link_that_connects_out_is_not_said_to_listen() -> None:
+    master, slave = os.openpty()
+    try:
+        device = os.ttyname(slave)
+        said, port = asyncio.run(_opening_lines(device))
+    finally:
+        os.close(master)
+        os.close(slave)
+    # a listener's real port (port 0 asked for one): what it is found by
+    assert re.fullmatch(r"listening on udpin:127\.0\.0\.1:[1-9]\d*", said[0]), said[0]
+    assert re.fullmatch(r"listening on tcpin:127\.0\.0\.1:[1-9]\d*", said[1]), said[1]
+    assert said[2:] == [
+        "sending to udpout:127.0.0.1:9",
+        f"connecting to tcp:127.0.0.1:{port}",
+        f"opened {device} at 57600 baud",
+    ]
+    # the demo (and tests/integration/procs.py) find a udpin listener by it, and only that
+    assert [bool(LISTENING.search(line)) for line in said] == [True] + [False] * 4
+
+
+# -- the UAV and the station close with aclose: what was written goes out -------------------
+
+
+class _ClosingSpy:
+    """A link that records how its owner closed it (``close`` or ``aclose``)."""
+
+    def __init__(self, link: Link, calls: list[str]) -> None:
+        self._link, self.calls = link, calls
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._link, name)
+
+    def close(self) -> None:
+        self.calls.append("close")
+        self._link.close()
+
+    async def aclose(self) -> None:
+        self.calls.append("aclose")
+        await self._link.aclose()
+
+
+def _spy_on_open_link(monkeypatch: pytest.MonkeyPatch, module: Any) -> list[str]:
+    calls: list[str] = []
+
+    async def spying(endpoint: str, *args: Any, **kwargs: Any) -> Any:
+        return _ClosingSpy(await open_link(endpoint, *args, **kwargs), calls)
+
+    monkeypatch.setattr(module, "open_link", spying)
+    return calls
+
+
+async def _uav_over_tcp(cfg: ScenarioConfig) -> tuple[dict[str, Any], list[bytes]]:
+    server = _Server()
+    port = await server.start()
+    try:
+        flight = plan(cfg, seed=1)
+        counters = await sim.uav.run_uav(flight, f"tcp:127.0.0.1:{port}", 1000.0)
+        await until(lambda: len(server.received) >= counters["datagrams_sent"], "every frame")
+        return counters, server.received
+    finally:
+        await server.stop()
+
+
+def test_the_uav_closes_a_tcp_link_with_aclose(
+    monkeypatch: pytest.MonkeyPatch, scenario2: ScenarioConfig
+) -> None:
+    calls = _spy_on_open_link(monkeypatch, sim.uav)
+    counters, received = asyncio.run(_uav_over_tcp(short_scenario(scenario2, 2.0)))
+    assert calls == ["aclose"]  # waited for what was written, not close() and gone
+    assert len(received) == counters["datagrams_sent"] > 0
+    assert counters["frames_dropped_no_client"] == 0
+
+
+async def _station_over_tcp() -> None:
+    server = _Server()
+    port = await server.start()
+    stop = asyncio.Event()
+    try:
+        await sim.station.process.run_station(
+            f"tcp:127.0.0.1:{port}", on_listening=lambda bound: stop.set(), stop=stop
+        )
+    finally:
+        await server.stop()
+
+
+def test_the_station_closes_its_link_with_aclose(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = _spy_on_open_link(monkeypatch, sim.station.process)
+    asyncio.run(_station_over_tcp())
+    assert calls == ["aclose"]
