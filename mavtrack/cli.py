@@ -61,7 +61,9 @@ def _scenario_files(files: list[Path], overrides: list[str]) -> list[Path]:
     a note."""
     import tomllib
 
-    from sim.scenario import recorded_target  # the CLI is a composition root: it may import sim
+    from mavtrack.sim.scenario import (
+        recorded_target,  # the CLI is a composition root: it may import sim
+    )
 
     tracker_tables = set(TrackerConfig.model_fields)
     scenarios: list[Path] = []
@@ -145,7 +147,7 @@ def _signing_state(args: argparse.Namespace) -> Path | None:
 
 
 def _sim(args: argparse.Namespace) -> int:
-    from sim.uav import main
+    from mavtrack.sim.uav import main
 
     cfg = load_scenario(args.scenario, args.set)
     key = _signing_key(args)
@@ -173,7 +175,7 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _station(args: argparse.Namespace) -> int:
-    from sim.station import main
+    from mavtrack.sim.station import main
 
     key, state = _signing_key(args), _signing_state(args)
     return main(
@@ -333,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="fly the observer along this recording's GLOBAL_POSITION_INT track (any tlog)",
     )
-    from sim.sensor_messages import SENSOR_MESSAGES  # the CLI is a composition root
+    from mavtrack.sim.sensor_messages import SENSOR_MESSAGES  # the CLI is a composition root
 
     si.add_argument(
         "--sensor-messages",

@@ -144,7 +144,7 @@ def run_demo(
 ) -> int:
     """Run the three processes; ``tracker_config`` and ``tracker_set`` go to ``mavtrack serve``
     as its ``--config`` and ``--set`` (``filter.method="imm"`` runs the IMM)."""
-    from sim.scenario import recorded_target  # the demo composes the sim: it may import it
+    from mavtrack.sim.scenario import recorded_target  # the demo composes the sim: it may import it
 
     cfg = load_scenario(scenario)  # fail early, with the config's own error, on a bad file
     recorded_target(cfg)  # and on a recording the sim could not fly (a ConfigError)

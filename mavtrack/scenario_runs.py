@@ -17,8 +17,8 @@ import dataclasses
 
 import numpy as np
 
-from sim import scenario
-from sim.scenario import (
+from mavtrack.sim import scenario
+from mavtrack.sim.scenario import (
     MonteCarloData,
     measurement_times_s,
     monte_carlo,

@@ -6,7 +6,13 @@ import importlib
 
 import pytest
 
-PACKAGES = ["mavtrack", "mavtrack.filter", "mavtrack.evaluation", "sim", "sim.station"]
+PACKAGES = [
+    "mavtrack",
+    "mavtrack.filter",
+    "mavtrack.evaluation",
+    "mavtrack.sim",
+    "mavtrack.sim.station",
+]
 
 
 @pytest.mark.parametrize("name", PACKAGES)

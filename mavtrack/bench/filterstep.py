@@ -65,7 +65,7 @@ def load_config(path: Path | None = None) -> ScenarioConfig:
 def scenario_inputs(cfg: ScenarioConfig, seed: int = 1, run: int = 0) -> StepInputs:
     """One run's measurements of the scenario, as every library is given them."""
     from mavtrack.scenario_runs import measurement_covariances
-    from sim.scenario import monte_carlo
+    from mavtrack.sim.scenario import monte_carlo
 
     data = monte_carlo(cfg, run + 1, seed)
     return inputs_from(

@@ -60,7 +60,7 @@ def run_monte_carlo(
     peer_repeats: int | None = None,
 ) -> MonteCarloFigure:
     from mavtrack.scenario_runs import measurement_covariances
-    from sim.scenario import monte_carlo
+    from mavtrack.sim.scenario import monte_carlo
 
     data = monte_carlo(cfg, runs, seed)
     r_all = measurement_covariances(data)

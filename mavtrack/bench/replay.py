@@ -36,7 +36,7 @@ def write_recording(
     cfg: ScenarioConfig, path: Path, duration_s: float, rate_hz: float, seed: int = 1
 ) -> Recording:
     """Scenario ``cfg`` for ``duration_s`` with measurements at ``rate_hz``, as a tlog."""
-    from sim.uav_plan import plan
+    from mavtrack.sim.uav_plan import plan
 
     run = cfg.run.model_copy(
         update={"duration_s": duration_s, "measurement_interval_s": 1.0 / rate_hz}

@@ -17,7 +17,7 @@ import numpy as np
 
 from mavtrack import geodesy
 from mavtrack.mavlink import Codec, dialect, target_measurement
-from sim.sensor import measure_truth
+from mavtrack.sim.sensor import measure_truth
 
 ORIGIN = (-35.363261, 149.165230, 1000.0)  # ArduPilot SITL's home, as config/ uses
 OBSERVER_VEL_ENU_MPS = np.array([20.0, 0.0, 0.0])

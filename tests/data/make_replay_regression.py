@@ -14,7 +14,7 @@ from pathlib import Path
 from mavtrack.config import TrackerConfig, load_scenario
 from mavtrack.mavlink import Codec, TlogWriter
 from mavtrack.replay import replay
-from sim.uav_plan import plan
+from mavtrack.sim.uav_plan import plan
 
 HERE = Path(__file__).resolve().parent
 TLOG = HERE / "replay_regression.tlog"

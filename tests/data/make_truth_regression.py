@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from mavtrack.config import load_scenario
-from sim.scenario import truth
+from mavtrack.sim.scenario import truth
 
 HERE = Path(__file__).resolve().parent
 EXPECTED = HERE / "truth_regression.json"

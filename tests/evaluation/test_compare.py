@@ -24,8 +24,8 @@ from mavtrack.filter import range_bearing_elevation
 from mavtrack.filter.initiation import two_point
 from mavtrack.filter.turn import turn_transition
 from mavtrack.scenario_runs import bound, compare, run_scenario
-from sim.scenario import truth
-from sim.sensor import measure_truth
+from mavtrack.sim.scenario import truth
+from mavtrack.sim.sensor import measure_truth
 from tests.conftest import CONFIG_DIR, without_maneuver
 
 

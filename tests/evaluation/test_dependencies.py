@@ -1,6 +1,7 @@
-"""Dependencies point one way: ``sim`` uses ``mavtrack``, never the reverse (design.md).
+"""Dependencies point one way: the simulator (``sim/``, imported as ``mavtrack.sim``) uses
+``mavtrack``, never the reverse (design.md).
 
-Only the composition roots that start processes and tools may import ``sim``: ``cli``,
+Only the composition roots that start processes and tools may import the simulator: ``cli``,
 ``demo``, ``bench`` and ``scenario_runs`` (the Monte Carlo runs they share). Every import
 counts, at module level or inside a function: a lazy import is still a dependency.
 """
@@ -15,6 +16,8 @@ from pathlib import Path
 from tests.conftest import ROOT
 
 MAVTRACK = ROOT / "mavtrack"
+SIM_DIR = ROOT / "sim"  # installed as mavtrack/sim (a symlink in the tree)
+SIM = "mavtrack.sim"
 COMPOSITION_ROOTS = ("__main__.py", "cli.py", "demo.py", "scenario_runs.py", "bench/")
 
 
@@ -23,6 +26,8 @@ IMPORT_CALLS = ("__import__", "import_module")
 
 def module_name(path: Path) -> str:
     parts = path.relative_to(ROOT).with_suffix("").parts
+    if parts[0] == "sim":  # imported as mavtrack.sim
+        parts = ("mavtrack", *parts)
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
@@ -62,18 +67,18 @@ def imported_modules(source: str, module: str, is_package: bool = False) -> set[
 
 
 def imports_sim(modules: set[str]) -> set[str]:
-    return {m for m in modules if m == "sim" or m.startswith("sim.")}
+    return {m for m in modules if m in (SIM, "sim") or m.startswith((f"{SIM}.", "sim."))}
 
 
 def _graph() -> dict[str, set[str]]:
     """Module -> the project modules it imports, for mavtrack/ and sim/."""
-    files = [*MAVTRACK.rglob("*.py"), *(ROOT / "sim").rglob("*.py")]
+    files = [*MAVTRACK.rglob("*.py"), *SIM_DIR.rglob("*.py")]  # rglob does not follow links
     files = [f for f in files if "generated" not in f.parts]
     graph = {}
     for f in files:
         name = module_name(f)
         deps = imported_modules(f.read_text(encoding="utf-8"), name, f.name == "__init__.py")
-        graph[name] = {d for d in deps if d.split(".")[0] in ("mavtrack", "sim")}
+        graph[name] = {d for d in deps if d.split(".")[0] == "mavtrack"}
     known = set(graph)
     # "from .x import name" adds "pkg.x.name": keep only what is a module
     return {m: {d for d in deps if d in known} for m, deps in graph.items()}
@@ -82,13 +87,16 @@ def _graph() -> dict[str, set[str]]:
 def test_the_checker_sees_every_form_of_import() -> None:
     """The rule below can fail: each form of importing sim is seen, relative ones resolved."""
     for source in (
-        "import sim",
-        "import sim.scenario as s",
-        "from sim.scenario import truth",
-        "from sim import scenario",
-        "def f():\n    from sim.station import score\n",
-        "import importlib\nimportlib.import_module('sim.scenario')",
-        "__import__('sim.truth')",
+        "import mavtrack.sim",
+        "import mavtrack.sim.scenario as s",
+        "from mavtrack.sim.scenario import truth",
+        "from mavtrack.sim import scenario",
+        "from mavtrack import sim",
+        "from .. import sim",
+        "def f():\n    from mavtrack.sim.station import score\n",
+        "import importlib\nimportlib.import_module('mavtrack.sim.scenario')",
+        "__import__('mavtrack.sim.truth')",
+        "import sim.scenario",  # the tree's own path to it, never to be used
     ):
         assert imports_sim(imported_modules(source, "mavtrack.evaluation.x")), source
     assert not imports_sim(imported_modules("from .simulation import x", "mavtrack.evaluation.x"))
@@ -130,13 +138,17 @@ def test_no_module_but_a_root_reaches_sim_and_sim_reaches_evaluation() -> None:
                 todo.append(d)
         return seen
 
-    inner = [m for m in graph if m.startswith("mavtrack") and m not in roots and m != "mavtrack"]
+    inner = [
+        m
+        for m in graph
+        if m.startswith("mavtrack") and m not in roots and m != "mavtrack" and not imports_sim({m})
+    ]
     assert len(inner) > 40 and "mavtrack.scenario_runs" in roots and "mavtrack.cli" in roots
     for m in inner:
         reached = reachable(m)
         assert not imports_sim(reached), m
         assert not reached & roots, f"{m} reaches the composition root(s) {reached & roots}"
-    assert "mavtrack.evaluation.montecarlo" in reachable("sim.station.scoring")
+    assert "mavtrack.evaluation.montecarlo" in reachable(f"{SIM}.station.scoring")
 
 
 def test_importing_any_module_but_a_root_loads_no_sim_module() -> None:
@@ -151,7 +163,7 @@ def test_importing_any_module_but_a_root_loads_no_sim_module() -> None:
     )
     code = (
         f"import importlib, sys\nfor m in {modules!r}: importlib.import_module(m)\n"
-        "print(sorted(m for m in sys.modules if m == 'sim' or m.startswith('sim.')))"
+        "print(sorted(m for m in sys.modules if m.startswith(('mavtrack.sim', 'sim'))))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
@@ -161,7 +173,23 @@ def test_importing_any_module_but_a_root_loads_no_sim_module() -> None:
 
 def test_station_scoring_uses_no_estimator() -> None:
     """The station scores what it received: it builds no filter result of its own."""
-    path = ROOT / "sim" / "station" / "scoring.py"
-    modules = imported_modules(path.read_text(encoding="utf-8"), "sim.station.scoring")
+    path = SIM_DIR / "station" / "scoring.py"
+    modules = imported_modules(path.read_text(encoding="utf-8"), f"{SIM}.station.scoring")
     assert not {m for m in modules if m.startswith("mavtrack.filter")}
     assert "mavtrack.evaluation" in modules
+
+
+def test_nothing_imports_the_simulator_by_its_tree_path() -> None:
+    """The wheel has no top-level ``sim``: every import of the simulator is ``mavtrack.sim``
+    (``sim`` at the top of the tree is only where its files live)."""
+    offenders = {}
+    for path in sorted(
+        [*MAVTRACK.rglob("*.py"), *SIM_DIR.rglob("*.py"), *(ROOT / "tests").rglob("*.py")]
+    ):
+        if "generated" in path.parts:
+            continue
+        mods = imported_modules(path.read_text(encoding="utf-8"), "tests.x")
+        bad = {m for m in mods if m == "sim" or m.startswith("sim.")}
+        if bad:
+            offenders[path.relative_to(ROOT).as_posix()] = sorted(bad)
+    assert offenders == {}

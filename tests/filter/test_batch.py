@@ -9,8 +9,8 @@ import pytest
 from mavtrack.config import ScenarioConfig, load_scenario
 from mavtrack.filter import range_bearing_elevation, run
 from mavtrack.scenario_runs import measurement_covariances
+from mavtrack.sim.scenario import monte_carlo
 from mavtrack.tracker import Track, TrackStatus
-from sim.scenario import monte_carlo
 from tests.conftest import CONFIG_DIR
 
 

@@ -27,7 +27,7 @@ from mavtrack.filter.initiation import two_point
 from mavtrack.filter.maneuver import empty_window, push
 from mavtrack.filter.vsimm import HISTORY_WINDOWS
 from mavtrack.scenario_runs import measurement_covariances
-from sim.scenario import MonteCarloData, monte_carlo
+from mavtrack.sim.scenario import MonteCarloData, monte_carlo
 from tests.conftest import CONFIG_DIR, without_maneuver
 
 METHODS = ("paper", "imm", "vsimm")

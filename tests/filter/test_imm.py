@@ -24,8 +24,8 @@ from mavtrack.filter.initiation import two_point
 from mavtrack.filter.linalg import moments
 from mavtrack.filter.turn import turn_transition
 from mavtrack.scenario_runs import measurement_covariances
-from sim.scenario import MonteCarloData, monte_carlo
-from sim.truth import Array
+from mavtrack.sim.scenario import MonteCarloData, monte_carlo
+from mavtrack.sim.truth import Array
 from tests.conftest import CONFIG_DIR
 
 

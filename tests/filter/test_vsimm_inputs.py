@@ -9,7 +9,7 @@ from mavtrack.config import load_scenario
 from mavtrack.filter import PaperFilter, Vsimm, range_bearing_elevation
 from mavtrack.filter.initiation import two_point
 from mavtrack.scenario_runs import measurement_covariances
-from sim.scenario import monte_carlo
+from mavtrack.sim.scenario import monte_carlo
 from tests.conftest import CONFIG_DIR
 
 CFG = load_scenario(CONFIG_DIR / "scenario1.toml", ["run.duration_s=340"])

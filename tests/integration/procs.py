@@ -26,8 +26,8 @@ import numpy as np
 from mavtrack.demo import LISTENING
 from mavtrack.evaluation.report import to_json
 from mavtrack.mavlink import TRACK_ESTIMATE, TlogReader
-from sim.station import StationEstimate, score
-from sim.truth_csv import TruthRecord, read_truth_csv
+from mavtrack.sim.station import StationEstimate, score
+from mavtrack.sim.truth_csv import TruthRecord, read_truth_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO2 = ROOT / "config" / "scenario2.toml"

@@ -23,7 +23,7 @@ from mavtrack.config import ScenarioConfig, TrackerConfig
 from mavtrack.geodesy import enu_to_geodetic, geodetic_to_ecef
 from mavtrack.mavlink import TRACK_ESTIMATE, TRACK_ESTIMATE_ID, Codec
 from mavtrack.service.pipeline import TrackerPipeline
-from sim.uav_plan import UavPlan, plan
+from mavtrack.sim.uav_plan import UavPlan, plan
 from tests.conftest import without_maneuver
 
 QGC_MAX_TIME_SINCE_LAST_SEEN_S = 15  # ADSBVehicleManager's kMaxTimeSinceLastSeen

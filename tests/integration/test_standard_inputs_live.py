@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from sim.station.scoring import NEAR_S
+from mavtrack.sim.station.scoring import NEAR_S
 from tests.integration.procs import SHORT_DURATION_S, Group, before
 
 SPEED = 25.0

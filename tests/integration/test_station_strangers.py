@@ -23,8 +23,8 @@ import pytest
 from mavtrack.cli import build_parser
 from mavtrack.config import ScenarioConfig
 from mavtrack.mavlink import Codec, Message
-from sim.station import run_station
-from sim.truth_csv import write_truth_csv
+from mavtrack.sim.station import run_station
+from mavtrack.sim.truth_csv import write_truth_csv
 from tests.conftest import without_maneuver
 from tests.integration.procs import Group, Proc
 from tests.sim.test_station import estimate, heartbeat, truth_estimates, truth_record
@@ -306,7 +306,7 @@ def test_target_option_and_every_target_scored(tmp_path: Path, scenario2: Scenar
 
 
 def test_a_bad_tracker_option_is_our_failure(capsys: pytest.CaptureFixture[str]) -> None:
-    from sim.station import main
+    from mavtrack.sim.station import main
 
     assert main("udpin:127.0.0.1:0", trackers=["1/191@localhost"]) == 1
     assert main("udpin:127.0.0.1:0", trackers=["1-191"]) == 1

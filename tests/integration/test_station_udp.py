@@ -19,8 +19,8 @@ import pytest
 from mavtrack.config import ScenarioConfig
 from mavtrack.mavlink import Codec, Message, TlogReader
 from mavtrack.service.udp import UdpLink
-from sim.station import CSV_COLUMNS, run_station
-from sim.truth_csv import write_truth_csv
+from mavtrack.sim.station import CSV_COLUMNS, run_station
+from mavtrack.sim.truth_csv import write_truth_csv
 from tests.conftest import ROOT, without_maneuver
 from tests.sim.test_station import adsb, estimate, heartbeat, truth_estimates, truth_record
 
@@ -255,7 +255,7 @@ def test_a_bad_or_missing_truth_file_is_a_score_error(tmp_path: Path) -> None:
 
 def _start(*args: str) -> tuple[subprocess.Popen[str], int]:
     code = (
-        "import json, sys; from sim.station import main; "
+        "import json, sys; from mavtrack.sim.station import main; "
         "sys.exit(main(sys.argv[1], **json.loads(sys.argv[2])))"
     )
     proc = subprocess.Popen(
@@ -317,7 +317,7 @@ def test_main_exits_1_when_scoring_fails(tmp_path: Path, scenario2: ScenarioConf
 
 
 def test_main_exits_1_on_a_bad_connection_string(capsys: pytest.CaptureFixture[str]) -> None:
-    from sim.station import main
+    from mavtrack.sim.station import main
 
     assert main("ftp:127.0.0.1:1") == 1  # (tcp: is a link now)
     out, err = capsys.readouterr()

@@ -18,13 +18,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-import sim.uav
 from mavtrack.config import ScenarioConfig
 from mavtrack.mavlink import MAVLINK2_MAGIC, Codec, TlogReader, TlogWriter
 from mavtrack.service.udp import UdpLink
-from sim.truth_csv import read_truth_csv
-from sim.uav import run_uav
-from sim.uav_plan import GLOBAL_POSITION_INT, HEARTBEAT, UavPlan, plan
+from mavtrack.sim import uav as sim_uav
+from mavtrack.sim.truth_csv import read_truth_csv
+from mavtrack.sim.uav import run_uav
+from mavtrack.sim.uav_plan import GLOBAL_POSITION_INT, HEARTBEAT, UavPlan, plan
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEED = 100.0
@@ -158,7 +158,7 @@ def test_speed_must_be_positive_and_nothing_is_written(
         asyncio.run(run_uav(p, "udpout:127.0.0.1:9", speed, truth_path=truth_csv))
     assert not truth_csv.exists()
     with pytest.raises(ValueError, match="speed"):
-        sim.uav.main(scenario2, "udpout:127.0.0.1:9", speed, 1, None, truth_csv)
+        sim_uav.main(scenario2, "udpout:127.0.0.1:9", speed, 1, None, truth_csv)
 
 
 def test_stop_ends_the_run_cleanly(tmp_path: Path, scenario2: ScenarioConfig) -> None:
@@ -192,7 +192,7 @@ def test_cancellation_closes_the_tlog(
             super().__init__(*args, **kwargs)
             writers.append(self)
 
-    monkeypatch.setattr(sim.uav, "TlogWriter", Recording)
+    monkeypatch.setattr(sim_uav, "TlogWriter", Recording)
     p = plan(scenario2, seed=1)
     tlog = tmp_path / "uav.tlog"
 
@@ -217,7 +217,7 @@ def test_main_prints_one_json_line(
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
         sink.bind(("127.0.0.1", 0))
         port = sink.getsockname()[1]
-        rc = sim.uav.main(
+        rc = sim_uav.main(
             short_scenario(scenario2, 5.0),
             f"udpout:127.0.0.1:{port}",
             100.0,
@@ -242,7 +242,7 @@ def test_main_prints_one_json_line(
 def test_signal_stops_the_process_cleanly(tmp_path: Path, sig: signal.Signals) -> None:
     tlog = tmp_path / "uav.tlog"
     script = (
-        "import sys; from mavtrack.config import load_scenario; from sim.uav import main; "
+        "import sys; from mavtrack.config import load_scenario; from mavtrack.sim.uav import main; "
         "sys.exit(main(load_scenario(sys.argv[1]), sys.argv[2], 1.0, 1, sys.argv[3], None))"
     )
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:

@@ -19,8 +19,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-import sim.station.process
-import sim.uav
 from mavtrack.config import ScenarioConfig, TrackerConfig
 from mavtrack.demo import LISTENING
 from mavtrack.mavlink import Codec, SerialEndpoint, TcpEndpoint, dialect
@@ -29,7 +27,9 @@ from mavtrack.service.links import Link, describe_open, open_link
 from mavtrack.service.serve import run_service
 from mavtrack.service.stream_links import SerialLink, TcpClientLink, TcpServerLink
 from mavtrack.service.udp import UdpLink
-from sim.uav_plan import plan
+from mavtrack.sim import uav as sim_uav
+from mavtrack.sim.station import process as station_process
+from mavtrack.sim.uav_plan import plan
 from tests.integration.test_uav_udp import short_scenario
 from tests.service.conftest import measurement_frame, ownship_frame
 
@@ -546,7 +546,7 @@ async def _uav_over_tcp(cfg: ScenarioConfig) -> tuple[dict[str, Any], list[bytes
     port = await server.start()
     try:
         flight = plan(cfg, seed=1)
-        counters = await sim.uav.run_uav(flight, f"tcp:127.0.0.1:{port}", 1000.0)
+        counters = await sim_uav.run_uav(flight, f"tcp:127.0.0.1:{port}", 1000.0)
         await until(lambda: len(server.received) >= counters["datagrams_sent"], "every frame")
         return counters, server.received
     finally:
@@ -556,7 +556,7 @@ async def _uav_over_tcp(cfg: ScenarioConfig) -> tuple[dict[str, Any], list[bytes
 def test_the_uav_closes_a_tcp_link_with_aclose(
     monkeypatch: pytest.MonkeyPatch, scenario2: ScenarioConfig
 ) -> None:
-    calls = _spy_on_open_link(monkeypatch, sim.uav)
+    calls = _spy_on_open_link(monkeypatch, sim_uav)
     counters, received = asyncio.run(_uav_over_tcp(short_scenario(scenario2, 2.0)))
     assert calls == ["aclose"]  # waited for what was written, not close() and gone
     assert len(received) == counters["datagrams_sent"] > 0
@@ -568,7 +568,7 @@ async def _station_over_tcp() -> None:
     port = await server.start()
     stop = asyncio.Event()
     try:
-        await sim.station.process.run_station(
+        await station_process.run_station(
             f"tcp:127.0.0.1:{port}", on_listening=lambda bound: stop.set(), stop=stop
         )
     finally:
@@ -576,6 +576,6 @@ async def _station_over_tcp() -> None:
 
 
 def test_the_station_closes_its_link_with_aclose(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = _spy_on_open_link(monkeypatch, sim.station.process)
+    calls = _spy_on_open_link(monkeypatch, station_process)
     asyncio.run(_station_over_tcp())
     assert calls == ["aclose"]

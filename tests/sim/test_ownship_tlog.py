@@ -21,9 +21,9 @@ from mavtrack.evaluation.report import to_json
 from mavtrack.geodesy import enu_rotation, enu_to_ecef, enu_to_geodetic, geodetic_to_ecef
 from mavtrack.mavlink import TARGET_MEASUREMENT, Codec, TlogWriter
 from mavtrack.service.pipeline import TrackerPipeline
-from sim.ownship_tlog import OwnshipRecording, read_ownship_tlog
-from sim.station import Station, score
-from sim.uav_plan import GLOBAL_POSITION_INT, UavPlan, plan
+from mavtrack.sim.ownship_tlog import OwnshipRecording, read_ownship_tlog
+from mavtrack.sim.station import Station, score
+from mavtrack.sim.uav_plan import GLOBAL_POSITION_INT, UavPlan, plan
 from tests.conftest import ROOT
 from tests.test_foreign_tlog import SHARED_TLOG, T0_USEC, needs_shared_tlog
 
@@ -307,7 +307,7 @@ def test_a_device_or_a_directory_is_refused_before_it_is_read(tmp_path) -> None:
     """`mavtrack sim --ownship-tlog /dev/zero` read for ever; a directory raised IsADirectory."""
     import pytest
 
-    from sim.ownship_tlog import read_ownship_tlog
+    from mavtrack.sim.ownship_tlog import read_ownship_tlog
 
     for path in ("/dev/zero", str(tmp_path)):
         with pytest.raises(ValueError, match="not a regular file"):

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from mavtrack.config import load_scenario
 from mavtrack.mavlink import Codec, dialect
-from sim.uav_plan import UavPlan, plan
+from mavtrack.sim.uav_plan import UavPlan, plan
 from tests.conftest import CONFIG_DIR
 
 CFG = load_scenario(

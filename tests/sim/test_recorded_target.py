@@ -19,9 +19,9 @@ from pymavlink.dialects.v20 import ardupilotmega as apm
 from mavtrack.config import ConfigError, ScenarioConfig, load_scenario
 from mavtrack.geodesy import enu_rotation, enu_to_geodetic, geodetic_to_enu
 from mavtrack.mavlink import TlogWriter
-from sim.ownship_tlog import read_ownship_tlog
-from sim.recorded_target import MIN_TURN_SPEED_MPS, load_recorded_target
-from sim.scenario import (
+from mavtrack.sim.ownship_tlog import read_ownship_tlog
+from mavtrack.sim.recorded_target import MIN_TURN_SPEED_MPS, load_recorded_target
+from mavtrack.sim.scenario import (
     maneuver_intervals_s,
     monte_carlo,
     recorded_target,
@@ -29,10 +29,10 @@ from sim.scenario import (
     target_start_enu_m,
     truth,
 )
-from sim.station import StationEstimate, score_targets
-from sim.truth import Mover, PitchChange, SpeedChange, Turn, fly
-from sim.truth_csv import TruthRecord, read_truth_csv, write_truth_csv
-from sim.uav_plan import plan
+from mavtrack.sim.station import StationEstimate, score_targets
+from mavtrack.sim.truth import Mover, PitchChange, SpeedChange, Turn, fly
+from mavtrack.sim.truth_csv import TruthRecord, read_truth_csv, write_truth_csv
+from mavtrack.sim.uav_plan import plan
 from tests.test_foreign_tlog import SHARED_TLOG, T0_USEC, needs_shared_tlog
 
 HOME = (-35.30, 149.10, 700.0)

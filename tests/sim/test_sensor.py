@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 
 from mavtrack.config import ScenarioConfig
-from sim.scenario import monte_carlo
-from sim.sensor import SensorNoise, measure_truth, noisy_measurements
+from mavtrack.sim.scenario import monte_carlo
+from mavtrack.sim.sensor import SensorNoise, measure_truth, noisy_measurements
 
 
 def test_truth_measurements_all_quadrants() -> None:

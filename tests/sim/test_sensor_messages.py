@@ -13,8 +13,8 @@ from mavtrack.cli import build_parser
 from mavtrack.config import load_scenario
 from mavtrack.geodesy import enu_rotation, enu_to_geodetic, geodetic_to_enu
 from mavtrack.mavlink import Codec, dialect
-from sim.sensor_messages import SENSOR_MESSAGES
-from sim.uav_plan import plan
+from mavtrack.sim.sensor_messages import SENSOR_MESSAGES
+from mavtrack.sim.uav_plan import plan
 from tests.conftest import CONFIG_DIR
 
 CFG = load_scenario(

@@ -13,7 +13,7 @@ from mavtrack.config import InputsConfig, ScenarioConfig, TrackerConfig, load_sc
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import Codec
 from mavtrack.service.pipeline import TrackerPipeline
-from sim.uav_plan import plan
+from mavtrack.sim.uav_plan import plan
 from tests.conftest import CONFIG_DIR
 
 # scenario 1's straight leg, 2 to 35 km away: the camera and the gimbal camera

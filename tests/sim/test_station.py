@@ -21,8 +21,8 @@ from mavtrack.mavlink import (
     dialect,
     track_estimate,
 )
-from sim.scenario import target_mover, truth
-from sim.station import (
+from mavtrack.sim.scenario import target_mover, truth
+from mavtrack.sim.station import (
     CSV_COLUMNS,
     EstimateCsvWriter,
     Station,
@@ -30,7 +30,7 @@ from sim.station import (
     format_estimate,
     score,
 )
-from sim.truth_csv import TruthRecord
+from mavtrack.sim.truth_csv import TruthRecord
 
 WALL_USEC = 1_765_000_000_000_000  # a plausible wall-clock time
 COVARIANCE = np.diag([4.0, 9.0, 16.0, 25.0, 36.0, 49.0])  # sd 2, 3, 4, 5, 6, 7

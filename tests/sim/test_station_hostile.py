@@ -11,7 +11,7 @@ import pytest
 from mavtrack.config import ScenarioConfig
 from mavtrack.mavlink import Codec, Message
 from mavtrack.service.binding import FixedAddress, SourceBinding
-from sim.station import (
+from mavtrack.sim.station import (
     MAX_GAPS_PER_TARGET,
     MAX_SOURCES,
     MAX_TARGETS,
@@ -19,7 +19,7 @@ from sim.station import (
     score,
     score_targets,
 )
-from sim.truth_csv import TruthRecord
+from mavtrack.sim.truth_csv import TruthRecord
 from tests.sim.test_station import (
     WALL_USEC,
     adsb,
@@ -223,7 +223,7 @@ def test_a_forged_target_0_does_not_stop_the_scoring(record2: TruthRecord) -> No
 def test_a_target_that_cannot_be_scored_is_reported(
     record2: TruthRecord, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import sim.station.scoring as scoring
+    import mavtrack.sim.station.scoring as scoring
 
     station = Station()
     codec = Codec(1, 191)
@@ -248,7 +248,7 @@ def test_a_target_that_cannot_be_scored_is_reported(
 def test_the_truth_is_indexed_once_per_scoring(
     record2: TruthRecord, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import sim.station.scoring as scoring
+    import mavtrack.sim.station.scoring as scoring
 
     station = Station()
     codec = Codec(1, 191)

@@ -10,7 +10,7 @@ import pytest
 
 from mavtrack.mavlink import Codec
 from mavtrack.mavlink.signing_state import open_store, read_state, save_and_log
-from sim.station import STATION_COMPONENT_ID, STATION_SYSTEM_ID, run_station
+from mavtrack.sim.station import STATION_COMPONENT_ID, STATION_SYSTEM_ID, run_station
 from tests.mavlink.test_signing import NOW_USEC, key
 from tests.sim.test_station import estimate
 

@@ -5,8 +5,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mavtrack.config import ScenarioConfig
-from sim.scenario import measurement_times_s, target_mover, truth
-from sim.truth import Mover, Turn, add_velocity_noise, course_rad, fly
+from mavtrack.sim.scenario import measurement_times_s, target_mover, truth
+from mavtrack.sim.truth import Mover, Turn, add_velocity_noise, course_rad, fly
 
 
 def test_velocity_components_follow_course_and_pitch() -> None:

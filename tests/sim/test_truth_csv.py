@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from mavtrack.config import ScenarioConfig
-from sim.scenario import maneuver_intervals_s, truth
-from sim.truth_csv import TruthRecord, read_truth_csv, write_truth_csv
+from mavtrack.sim.scenario import maneuver_intervals_s, truth
+from mavtrack.sim.truth_csv import TruthRecord, read_truth_csv, write_truth_csv
 
 
 def test_round_trip_is_exact(tmp_path: Path, scenario2: ScenarioConfig) -> None:

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mavtrack.config import ConfigError, load_scenario
-from sim.scenario import observer_mover, target_mover, truth
-from sim.truth import Mover, PitchChange, Turn, course_rad, fly, pitch_rad
+from mavtrack.sim.scenario import observer_mover, target_mover, truth
+from mavtrack.sim.truth import Mover, PitchChange, Turn, course_rad, fly, pitch_rad
 from tests.conftest import CONFIG_DIR
 
 

@@ -11,14 +11,14 @@ from hypothesis import strategies as st
 from scipy.integrate import quad_vec
 
 from mavtrack.config import ConfigError, ScenarioConfig, load_scenario
-from sim.scenario import (
+from mavtrack.sim.scenario import (
     maneuver_intervals_s,
     merge_intervals,
     observer_mover,
     target_mover,
     truth,
 )
-from sim.truth import (
+from mavtrack.sim.truth import (
     Mover,
     PitchChange,
     SpeedChange,
@@ -29,7 +29,7 @@ from sim.truth import (
     pitch_rad,
     speed_mps,
 )
-from sim.uav_plan import plan
+from mavtrack.sim.uav_plan import plan
 from tests.conftest import CONFIG_DIR
 
 SCENARIO7 = CONFIG_DIR / "scenario7_speed_climb.toml"

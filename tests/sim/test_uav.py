@@ -19,11 +19,11 @@ from mavtrack.mavlink import (
     dialect,
 )
 from mavtrack.service.pipeline import TrackerPipeline
-from sim.scenario import monte_carlo
-from sim.sensor import measure_truth
-from sim.truth import Array
-from sim.uav import heartbeat
-from sim.uav_plan import GLOBAL_POSITION_INT, GPS_RAW_INT, UavPlan, plan
+from mavtrack.sim.scenario import monte_carlo
+from mavtrack.sim.sensor import measure_truth
+from mavtrack.sim.truth import Array
+from mavtrack.sim.uav import heartbeat
+from mavtrack.sim.uav_plan import GLOBAL_POSITION_INT, GPS_RAW_INT, UavPlan, plan
 from tests.conftest import without_maneuver
 
 ORDER = {GLOBAL_POSITION_INT: 0, GPS_RAW_INT: 1, TARGET_MEASUREMENT: 2}
