@@ -29,7 +29,16 @@ FRONT_PAGE_MAX_BYTES = 8 * 1024  # the issue: "a front page a user reads in five
 
 # Placeholders of the synopses that an option's type or choices would refuse, with a value the
 # parser accepts. FORM (mavtrack sim --sensor-messages FORM) is checked on its own below.
-PLACEHOLDERS = {"N": "100", "S": "1", "ID": "1", "FORM": "mavtrack"}
+PLACEHOLDERS = {
+    "N": "100",
+    "S": "1",
+    "ID": "1",
+    "FORM": "mavtrack",
+    # a scenario is checked when parsed (a path, or a shipped scenario's name): a shipped one
+    "F": "scenario2",
+    "FILE.toml": "scenario2",
+    "FILE.toml...": "scenario2",
+}
 
 FENCE = re.compile(r"^\s*(```|~~~)")
 CODE_SPAN = re.compile(r"`([^`]+)`")  # may cross a line break, as Markdown's do

@@ -164,7 +164,7 @@ def test_imm_follows_the_turn_and_its_straight_leg_price_is_the_switching_prior(
 ) -> None:
     """After the turn the IMM is far closer than the paper's Q x 10; before it, what it pays for
     being ready to turn falls with the prior time between turns, while detection barely slows
-    (the README's sweep, on 20 runs)."""
+    (the sweep of docs/compare.md, on 20 runs)."""
 
     def run(sojourn_s: float) -> Comparison:
         imm = scenario2.filter.imm.model_copy(update={"sojourn_cv_s": sojourn_s})
