@@ -38,6 +38,9 @@ PLACEHOLDERS = {
     "F": "scenario2",
     "FILE.toml": "scenario2",
     "FILE.toml...": "scenario2",
+    "NAME|FILE": "scenario2",
+    "NAME|FILE.toml": "scenario2",
+    "NAME|FILE.toml...": "scenario2",
 }
 
 FENCE = re.compile(r"^\s*(```|~~~)")
