@@ -5,13 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from . import __version__
 from .config import ConfigError, TrackerConfig, load_scenario, load_tracker
 from .mavlink.endpoints import parse_endpoint
 from .mavlink.signing import SigningKey, load_key
+from .progress import ProgressLine
+from .shipped import DEFAULT_SCENARIO, ScenarioNotFound, resolve_scenario
 
 
 def _scenario(args: argparse.Namespace) -> int:
@@ -19,7 +22,10 @@ def _scenario(args: argparse.Namespace) -> int:
     from .scenario_runs import run_scenario
 
     cfg = load_scenario(args.file, args.set)
-    result = run_scenario(cfg, args.runs, args.seed)
+    _plots_need_matplotlib(args)
+    with _progress_line(MONTE_CARLO_PROGRESS_DELAY_S) as line:
+        on_step = _monte_carlo_steps(line, f"scenario {cfg.name} ({args.runs} runs)")
+        result = run_scenario(cfg, args.runs, args.seed, on_step=on_step)
     report = to_json(result)
     print(format_table(report))
     if args.json is not None:
@@ -37,21 +43,37 @@ def _compare(args: argparse.Namespace) -> int:
     from .scenario_runs import compare
 
     args.files = _scenario_files(args.files, args.set)
+    _plots_need_matplotlib(args)
     if args.sweep is not None:
         return _sweep(args)
     reports: list[dict[str, object]] = []
-    for file in args.files:
-        comparison = compare(load_scenario(file, args.set), args.runs, args.seed)
-        print(format_comparison(comparison), end="\n\n", flush=True)
-        reports += comparison_json(comparison)
-        if args.plots is not None:
-            from .evaluation.compare_plots import write_comparison_figures
+    with _progress_line(MONTE_CARLO_PROGRESS_DELAY_S) as line:
+        for i, file in enumerate(args.files, start=1):
+            cfg = load_scenario(file, args.set)
+            where = f"compare {i}/{len(args.files)} {cfg.name} ({args.runs} runs)"
+            comparison = compare(cfg, args.runs, args.seed, on_step=_monte_carlo_steps(line, where))
+            line.clear()  # the table goes to the same terminal
+            print(format_comparison(comparison), end="\n\n", flush=True)
+            reports += comparison_json(comparison)
+            if args.plots is not None:
+                from .evaluation.compare_plots import write_comparison_figures
 
-            for path in write_comparison_figures(comparison, args.plots):
-                print(f"wrote {path}")
+                for path in write_comparison_figures(comparison, args.plots):
+                    print(f"wrote {path}")
     if args.json is not None:
         _write_json(args.json, reports)
     return 0
+
+
+def _plots_need_matplotlib(args: argparse.Namespace) -> None:
+    """--plots without matplotlib (an optional extra): one line on stderr, then the command
+    does everything else (--plots dropped), exit 0."""
+    from .evaluation.plots import missing_matplotlib
+
+    missing = None if args.plots is None else missing_matplotlib()
+    if missing is not None:
+        print(f"mavtrack {args.command}: --plots skipped: {missing}", file=sys.stderr)
+        args.plots = None
 
 
 def _scenario_files(files: list[Path], overrides: list[str]) -> list[Path]:
@@ -88,21 +110,68 @@ def _sweep(args: argparse.Namespace) -> int:
 
     sweep = parse_sweep(args.sweep)  # a ValueError says what is wrong with it
     reports: list[dict[str, object]] = []
-    for file in args.files:
-        comparisons = [
-            compare(load_scenario(file, [*args.set, sweep.override(v)]), args.runs, args.seed)
-            for v in sweep.values
-        ]
-        print(format_sweep(sweep, comparisons), end="\n\n", flush=True)
-        reports += sweep_json(sweep, comparisons)
-        if args.plots is not None:
-            from .evaluation.compare_plots import write_sweep_figure
+    with _progress_line(MONTE_CARLO_PROGRESS_DELAY_S) as line:
+        n_files, n_values = len(args.files), len(sweep.values)
+        for i, file in enumerate(args.files, start=1):
+            comparisons = []
+            for j, v in enumerate(sweep.values, start=1):
+                cfg = load_scenario(file, [*args.set, sweep.override(v)])
+                where = (
+                    f"compare {i}/{n_files} {cfg.name}, {sweep.key}={label(v)} ({j}/{n_values}, "
+                    f"{args.runs} runs)"
+                )
+                on_step = _monte_carlo_steps(line, where)
+                comparisons.append(compare(cfg, args.runs, args.seed, on_step=on_step))
+            line.clear()  # the table goes to the same terminal
+            print(format_sweep(sweep, comparisons), end="\n\n", flush=True)
+            reports += sweep_json(sweep, comparisons)
+            if args.plots is not None:
+                from .evaluation.compare_plots import write_sweep_figure
 
-            labels = [label(v) for v in sweep.values]
-            print(f"wrote {write_sweep_figure(sweep.key, labels, comparisons, args.plots)}")
+                labels = [label(v) for v in sweep.values]
+                print(f"wrote {write_sweep_figure(sweep.key, labels, comparisons, args.plots)}")
     if args.json is not None:
         _write_json(args.json, reports)
     return 0
+
+
+# a run that ends sooner shows no progress line (on stderr, and only if it is a terminal)
+MONTE_CARLO_PROGRESS_DELAY_S = 3.0
+REPLAY_PROGRESS_DELAY_S = 1.0
+
+
+def _progress_line(delay_s: float) -> ProgressLine:
+    """A progress line on stderr (mavtrack.progress: a terminal's only), a line a second after
+    ``delay_s``; the clock is read here, the composition root, and handed to it."""
+    return ProgressLine(sys.stderr, time.monotonic(), delay_s=delay_s, elapsed=True)
+
+
+def _monte_carlo_steps(line: ProgressLine, where: str) -> Callable[[str, int, int], None] | None:
+    """What mavtrack.scenario_runs tells how far it is (None without a line to show it on):
+    ``scenario scenario2 (100 runs): imm step 300/601 [4 s]``."""
+    if not line.enabled:
+        return None
+
+    def on_step(stage: str, done: int, total: int) -> None:
+        what = f"drawing runs {done}/{total}" if stage == "draw" else f"{stage} step {done}/{total}"
+        line.update(time.monotonic(), f"{where}: {what}")
+
+    return on_step
+
+
+def _replay_records(line: ProgressLine) -> Callable[[int, int, int], None]:
+    """``replay: 120000 records, 35.2/120.0 MB (29%) [3 s]``, from mavtrack.replay's counts."""
+
+    def on_record(records: int, read: int, size: int) -> None:
+        line.update(
+            time.monotonic(),
+            lambda: (
+                f"replay: {records} records, {read / 1e6:.1f}/{size / 1e6:.1f} MB "
+                f"({read / max(size, 1):.0%})"
+            ),
+        )
+
+    return on_record
 
 
 def _write_json(path: Path, data: object, *, allow_nan: bool = False) -> None:
@@ -181,11 +250,22 @@ def _station(args: argparse.Namespace) -> int:
     return main(
         args.listen, args.csv, args.truth, args.tlog, args.idle_exit, args.json, args.plots,
         signing_key=key, signing_state=state, trackers=args.tracker, target_id=args.target,
+        map_path=args.map,
     )  # fmt: skip
 
 
 def _replay(args: argparse.Namespace) -> int:
     cfg = _tracker_config(args)
+    files = {"csv_path": args.csv, "map_path": args.map, "truth_path": args.truth}
+    if args.to is not None and any(v is not None for v in [*files.values(), args.plots]):
+        raise ValueError("--csv, --map, --truth and --plots are for a replay, not with --to")
+    if args.plots is not None and args.truth is None:
+        raise ValueError("--plots needs --truth: the figures compare the track with the truth")
+    if args.truth is not None:  # before the replay, not after it
+        from mavtrack.sim.station.process import check_truth_at_start
+
+        check_truth_at_start(args.truth, may_come=False)
+    _plots_need_matplotlib(args)
     if args.to is not None:
         import asyncio
 
@@ -197,13 +277,22 @@ def _replay(args: argparse.Namespace) -> int:
         return 0
     from .replay import replay
 
-    result = replay(args.file, cfg)
+    with _progress_line(REPLAY_PROGRESS_DELAY_S) as line:
+        result = replay(args.file, cfg, on_record=_replay_records(line) if line.enabled else None)
     summary = result.summary()
+    if any(v is not None for v in files.values()):
+        from mavtrack.sim.station.offline import add_replay_files, replay_estimates
+
+        estimates = replay_estimates(result, (cfg.service.system_id, cfg.service.component_id))
+        add_replay_files(summary, estimates, **files, plots_dir=args.plots)
     print(json.dumps(summary, indent=1))
     if result.measurements == 0:
         print(f"{args.file}: no target measurements in this recording", file=sys.stderr)
     if args.json is not None:
         _write_json(args.json, {**summary, "estimates": result.estimates}, allow_nan=True)
+    if "score_error" in summary:
+        print(f"mavtrack replay: scoring failed: {summary['score_error']}", file=sys.stderr)
+        return 1
     return 0 if result.matches_recording is not False else 1
 
 
@@ -250,6 +339,18 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _scenario_file(text: str) -> Path:
+    """A scenario: a path, or a shipped scenario's name (mavtrack.shipped); neither exits 2,
+    listing the shipped names."""
+    try:
+        return resolve_scenario(text)
+    except ScenarioNotFound as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+_SCENARIO_HELP = f"a shipped scenario's name (default {DEFAULT_SCENARIO}) or a scenario TOML"
+
+
 def _link(text: str) -> str:
     """A connection string (mavtrack.mavlink.endpoints), checked here: a bad one exits 2."""
     try:
@@ -257,6 +358,23 @@ def _link(text: str) -> str:
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
+
+
+_MAP_HELP = (
+    "on exit, write the track (and the truth, with --truth) as a map: FILE.geojson (RFC 7946) "
+    "or FILE.kml (Google Earth)"
+)
+
+
+def _map_file(text: str) -> Path:
+    """A map file's name: .geojson or .kml, checked here (another exits 2)."""
+    from .map_out import map_format
+
+    try:
+        map_format(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return Path(text)
 
 
 def _add_set(
@@ -296,7 +414,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     sc = sub.add_parser("scenario", help="Monte Carlo reproduction of the paper's Table 2")
-    sc.add_argument("file", type=Path, help="scenario TOML, e.g. config/scenario2.toml")
+    sc.add_argument(
+        "file",
+        type=_scenario_file,
+        help=f"a shipped scenario's name, e.g. {DEFAULT_SCENARIO}, or a scenario TOML",
+    )
     sc.add_argument("--runs", type=_positive_int, default=100, help="Monte Carlo runs (100)")
     sc.add_argument("--seed", type=int, default=1, help="base seed (default 1)")
     sc.add_argument("--json", type=Path, help="write the results as JSON here")
@@ -305,7 +427,9 @@ def build_parser() -> argparse.ArgumentParser:
     sc.set_defaults(func=_scenario)
 
     co = sub.add_parser("compare", help="every method on the same runs: convergence, bound, NEES")
-    co.add_argument("files", type=Path, nargs="+", metavar="FILE.toml", help="scenario TOMLs")
+    co.add_argument(
+        "files", type=_scenario_file, nargs="+", metavar="SCENARIO", help="shipped names or TOMLs"
+    )
     co.add_argument("--runs", type=_positive_int, default=100, help="Monte Carlo runs (100)")
     co.add_argument("--seed", type=int, default=1, help="base seed (default 1)")
     co.add_argument("--json", type=Path, help="write one object per scenario and method here")
@@ -319,7 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
     co.set_defaults(func=_compare)
 
     si = sub.add_parser("sim", help="the simulated UAV: ownship and target measurements")
-    si.add_argument("--scenario", type=Path, default=Path("config/scenario2.toml"))
+    si.add_argument(
+        "--scenario", type=_scenario_file, default=DEFAULT_SCENARIO, help=_SCENARIO_HELP
+    )
     si.add_argument(
         "--out",
         type=_link,
@@ -377,6 +503,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     st.add_argument("--json", type=Path, help="write the score and counters here")
     st.add_argument("--plots", type=Path, help="write figures of the scored run here")
+    st.add_argument("--map", type=_map_file, metavar="FILE", help=_MAP_HELP)
     st.add_argument(
         "--tracker",
         action="append",
@@ -396,7 +523,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.set_defaults(func=_station)
 
     de = sub.add_parser("demo", help="sim, serve and station as three processes on loopback")
-    de.add_argument("--scenario", type=Path, default=Path("config/scenario2.toml"))
+    de.add_argument(
+        "--scenario", type=_scenario_file, default=DEFAULT_SCENARIO, help=_SCENARIO_HELP
+    )
     de.add_argument("--speed", type=_positive_float, default=50.0, help="times real time (50)")
     de.add_argument("--outdir", type=Path, default=Path("out/demo"))
     de.add_argument("--seed", type=int, default=1)
@@ -413,6 +542,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--config", type=Path, help="tracker TOML (default: built-in defaults)")
     rp.add_argument("--to", help="instead, re-send the recording to udpout:HOST:PORT")
     rp.add_argument("--speed", type=_positive_float, default=1.0, help="with --to: times pace")
+    rp.add_argument("--csv", type=Path, help="write every estimate here (the station's columns)")
+    rp.add_argument("--map", type=_map_file, metavar="FILE", help=_MAP_HELP)
+    rp.add_argument("--truth", type=Path, help="truth CSV from 'mavtrack sim --truth': score it")
+    rp.add_argument("--plots", type=Path, help="with --truth: write figures of the scored run here")
     _add_set(rp)
     rp.set_defaults(func=_replay)
 

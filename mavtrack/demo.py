@@ -23,10 +23,13 @@ from typing import IO, Any
 import numpy as np
 
 from .config import load_scenario, load_tracker
+from .evaluation.plots import missing_matplotlib
 from .evaluation.report import format_table
 from .mavlink import TARGET_MEASUREMENT, TRACK_ESTIMATE, TlogReader
+from .shipped import resolve_scenario
 
 LISTENING = re.compile(r"listening on udpin:(?P<host>[^\s]+):(?P<port>\d+)")
+STDERR_LINES = 5  # of a child that failed, shown by the demo
 
 
 class DemoError(RuntimeError):
@@ -55,7 +58,16 @@ class Process:
             if self.proc.poll() is not None:
                 break
             time.sleep(0.05)
-        raise DemoError(f"{self.name} did not start listening; see {self.stderr_path}")
+        said = "".join(f"\n  {line}" for line in self.last_lines())
+        raise DemoError(f"{self.name} did not start listening (see {self.stderr_path}){said}")
+
+    def last_lines(self, n: int = STDERR_LINES) -> list[str]:
+        """The last ``n`` lines the child wrote on stderr (its own error, when it failed)."""
+        try:
+            text = self.stderr_path.read_text(errors="replace")
+        except OSError:
+            return []
+        return [line for line in text.splitlines() if line.strip()][-n:]
 
     def stop(self, timeout_s: float = 30.0) -> int:
         if self.proc.poll() is None:
@@ -81,8 +93,11 @@ class Process:
 
 
 def _keyed_times(path: Path, name: str) -> dict[tuple[int, int], int]:
-    """(target_id, time_usec) -> tlog wall timestamp (us) of the first such message."""
+    """(target_id, time_usec) -> tlog wall timestamp (us) of the first such message; none if
+    there is no tlog (a process that failed before it wrote one)."""
     out: dict[tuple[int, int], int] = {}
+    if not path.is_file():
+        return out
     for rec in TlogReader(path):
         if rec.message.get_type() == name:
             out.setdefault((rec.message.target_id, rec.message.time_usec), rec.timestamp_usec)
@@ -117,6 +132,7 @@ class DemoRun:
     name: str
     sim_args: tuple[str, ...] = ()  # more for ``mavtrack sim``, e.g. --ownship-tlog FILE
     serve_args: tuple[str, ...] = ()  # more for ``mavtrack serve``: --config FILE, --set K=V
+    figures: bool = True  # the station's --plots (False without matplotlib, an optional extra)
 
     def path(self, key: str) -> Path:
         return self.outdir / OUTPUTS[key]
@@ -134,7 +150,7 @@ OUTPUTS = {
 
 
 def run_demo(
-    scenario: Path,
+    scenario: str | Path,
     speed: float,
     outdir: Path,
     seed: int = 1,
@@ -143,9 +159,11 @@ def run_demo(
     tracker_set: tuple[str, ...] = (),
 ) -> int:
     """Run the three processes; ``tracker_config`` and ``tracker_set`` go to ``mavtrack serve``
-    as its ``--config`` and ``--set`` (``filter.method="imm"`` runs the IMM)."""
+    as its ``--config`` and ``--set`` (``filter.method="imm"`` runs the IMM); ``scenario`` is a
+    path or a shipped scenario's name."""
     from mavtrack.sim.scenario import recorded_target  # the demo composes the sim: it may import it
 
+    scenario = resolve_scenario(scenario)  # a ScenarioNotFound (ValueError) lists the names
     cfg = load_scenario(scenario)  # fail early, with the config's own error, on a bad file
     recorded_target(cfg)  # and on a recording the sim could not fly (a ConfigError)
     load_tracker(tracker_config, tracker_set)  # and on a bad tracker configuration
@@ -153,9 +171,15 @@ def run_demo(
     extra = ("--ownship-tlog", str(ownship_tlog)) if ownship_tlog is not None else ()
     serve_extra: tuple[str, ...] = ("--config", str(tracker_config)) if tracker_config else ()
     serve_extra += tuple(a for kv in tracker_set for a in ("--set", kv))
-    run = DemoRun(scenario, speed, seed, outdir, cfg.run.duration_s, cfg.name, extra, serve_extra)
-    for key in ("station_json", "truth"):
-        run.path(key).unlink(missing_ok=True)
+    missing = missing_matplotlib()
+    if missing is not None:
+        print(f"demo: no figures: {missing}", file=sys.stderr, flush=True)
+    run = DemoRun(
+        scenario, speed, seed, outdir, cfg.run.duration_s, cfg.name, extra, serve_extra,
+        figures=missing is None,
+    )  # fmt: skip
+    for key in ("station_json", "truth", "uav_tlog", "tracker_tlog", "station_tlog"):
+        run.path(key).unlink(missing_ok=True)  # nothing of an earlier run is taken for this one
     procs: list[Process] = []
     try:
         codes = _run_processes(run, procs)
@@ -176,7 +200,8 @@ def _run_processes(run: DemoRun, procs: list[Process]) -> dict[str, int]:
         "station",
         ["station", "--in", "udpin:127.0.0.1:0", "--csv", str(p("estimates")),
          "--truth", str(p("truth")), "--tlog", str(p("station_tlog")),
-         "--json", str(p("station_json")), "--plots", str(p("figures"))],
+         "--json", str(p("station_json")),
+         *(("--plots", str(p("figures"))) if run.figures else ())],
         run.outdir,
     )  # fmt: skip
     procs.append(station)
@@ -213,6 +238,8 @@ def _summarize(codes: dict[str, int], procs: list[Process], run: DemoRun) -> int
     latency = latency_ms(run.path("uav_tlog"), run.path("station_tlog"))
     station_json = run.path("station_json")
     report = json.loads(station_json.read_text()) if station_json.exists() else None
+    if report is not None and "convergence" not in report:  # {"station": ..., "score_error"}
+        report = None
     summary = {"exit_codes": codes, "latency": latency, "counters": counters, "report": report}
     (run.outdir / "demo.json").write_text(json.dumps(summary, indent=1) + "\n")
 
@@ -234,4 +261,13 @@ def _summarize(codes: dict[str, int], procs: list[Process], run: DemoRun) -> int
         problems.append("the track did not converge before the maneuver")
     for p in problems:
         print(f"demo: {p}", file=sys.stderr)
+    # each failed child's own words, upstream first (sim, serve, station): a sim that failed
+    # fails the station's score too
+    by_name = {proc.name: proc for proc in procs}
+    for name, code in codes.items():
+        proc = by_name.get(name)
+        if proc is not None and code != 0:
+            print(f"demo: {proc.name} said (the end of {proc.stderr_path}):", file=sys.stderr)
+            for line in proc.last_lines():
+                print(f"  {line}", file=sys.stderr)
     return 0 if not problems else 1

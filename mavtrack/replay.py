@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,8 +27,9 @@ from .mavlink import (
     TlogDefect,
     TlogReader,
 )
+from .mavlink.endpoints import parse_udp_endpoint
+from .service.links import open_option_link
 from .service.pipeline import TrackerPipeline
-from .service.udp import UdpLink
 
 
 def estimate_fields(message: Message) -> dict[str, Any]:
@@ -55,6 +57,8 @@ class ReplayResult:
     records: int = 0
     by_type: Counter[str] = field(default_factory=Counter)
     estimates: list[dict[str, Any]] = field(default_factory=list)
+    # per estimate, the recording's time (us) of the record it answered: the receive time
+    estimate_record_usec: list[int] = field(default_factory=list)
     recorded_estimates: list[dict[str, Any]] = field(default_factory=list)
     skipped_own: int = 0
     defect: TlogDefect | None = None
@@ -123,13 +127,56 @@ class ReplayResult:
         }
 
 
-def replay(path: str | Path, cfg: TrackerConfig) -> ReplayResult:
+def check_tlog_file(path: str | Path) -> None:
+    """A ValueError naming ``path`` unless it is a regular file (a device such as /dev/zero
+    would be read for ever, a directory not at all)."""
+    if not Path(path).is_file():
+        what = "no such file" if not Path(path).exists() else "not a regular file (a tlog is one)"
+        raise ValueError(f"{path}: {what}")
+
+
+def check_was_tlog(path: str | Path, reader: TlogReader) -> None:
+    """After ``reader`` read ``path`` to the end: a ValueError naming the file if it held bytes
+    but not one well-framed MAVLink record (of any dialect, any CRC): a text file, an image, a
+    DataFlash .bin log. The reader itself never raises (it reads what other programs wrote, to
+    the end); this is the one thing it reports that means "not a tlog at all". An empty file is
+    a tlog with no records."""
+    if reader.size == 0 or sum(reader.records_by_version.values()) > 0:
+        return
+    with open(path, "rb") as f:
+        head = f.read(4096)
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:  # a cut multi-byte character at the end is still text
+        text = head[:-3].decode("utf-8", errors="replace")
+    what = (
+        "a text file, not a tlog"
+        if text.strip() and all(c.isprintable() or c in "\t\r\n" for c in text)
+        else "not a tlog"
+    )
+    raise ValueError(
+        f"{path}: {what}: none of its {reader.size} bytes is a MAVLink record (a tlog holds "
+        "records of an 8-byte timestamp and a MAVLink packet)"
+    )
+
+
+def replay(
+    path: str | Path,
+    cfg: TrackerConfig,
+    on_record: Callable[[int, int, int], None] | None = None,
+) -> ReplayResult:
+    """Run the tracker over the tlog at ``path``. A ValueError if it is not a tlog at all
+    (:func:`check_was_tlog`). ``on_record`` (a progress line) is called after every record
+    with the records read, the bytes read and the file's size."""
+    check_tlog_file(path)
     pipeline = TrackerPipeline(cfg)
     own = (cfg.service.system_id, cfg.service.component_id)
     wire = Codec(*own)  # estimates as they would go on the wire (float32 fields)
     result = ReplayResult()
     reader = TlogReader(path)
     for record in reader:
+        if on_record is not None:
+            on_record(result.records, reader.bytes_read, reader.size)
         result.records += 1
         frame = Frame(record.message, record.raw)
         result.by_type[frame.name] += 1
@@ -145,6 +192,8 @@ def replay(path: str | Path, cfg: TrackerConfig) -> ReplayResult:
             if message.get_type() == TRACK_ESTIMATE:
                 (sent,) = wire.decode(wire.encode(message)).frames
                 result.estimates.append(estimate_fields(sent.message))
+                result.estimate_record_usec.append(record.timestamp_usec)
+    check_was_tlog(path, reader)
     result.defect = reader.defect
     result.rejected_records = reader.rejected.nonzero()
     result.counters = pipeline.counters()
@@ -157,15 +206,22 @@ def replay(path: str | Path, cfg: TrackerConfig) -> ReplayResult:
 async def resend(
     path: str | Path, to: str, speed: float, skip_source: tuple[int, int] | None = None
 ) -> int:
-    """Send the recording's packets to ``to`` at its recorded pace divided by ``speed``."""
+    """Send the recording's packets to ``to`` at its recorded pace divided by ``speed``.
+
+    ``to`` is UDP: ``udpout:`` or ``udpbcast:``; a ``udpin`` (it never sends first), a host
+    that does not resolve, ... are an OptionError for ``--to``; a file that is not a tlog a
+    ValueError (:func:`check_was_tlog`)."""
     if not speed > 0:
         raise ValueError(f"speed must be > 0, got {speed}")
+    parse_udp_endpoint(to)  # a ValueError: UDP only
+    check_tlog_file(path)
     sent = 0
     loop = asyncio.get_running_loop()
-    async with await UdpLink.open(to) as link:
+    reader = TlogReader(path)
+    async with await open_option_link("--to", to, sends_first=True) as link:
         start_wall = loop.time()
         first_usec: int | None = None
-        for record in TlogReader(path):
+        for record in reader:
             frame = Frame(record.message, record.raw)
             if skip_source is not None and (frame.system_id, frame.component_id) == skip_source:
                 continue
@@ -176,4 +232,5 @@ async def resend(
             if delay > 0:
                 await asyncio.sleep(delay)
             sent += int(link.send(record.raw))
+    check_was_tlog(path, reader)
     return sent

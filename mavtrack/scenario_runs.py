@@ -14,6 +14,7 @@ configuration in, plain arrays out.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -36,7 +37,9 @@ from .evaluation.truth import ScenarioTruth
 from .filter import run
 
 __all__ = [
+    "DRAW",
     "METHODS",
+    "StepReport",
     "bound",
     "compare",
     "estimate",
@@ -47,6 +50,11 @@ __all__ = [
 ]
 
 METHODS = ("paper", "imm", "vsimm")  # what `mavtrack compare` runs on the same measurements
+
+# how far a run is, for a progress line: (stage, done, total); stage DRAW counts the runs
+# drawn, a method's name ("paper", "imm", ...) the filter's steps over all runs at once
+StepReport = Callable[[str, int, int], None]
+DRAW = "draw"
 
 
 def maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]:
@@ -75,17 +83,19 @@ def estimate(
     r: Array,
     observer_enu_m: Array,
     store_covariance: bool = False,
+    on_step: Callable[[int, int], None] | None = None,
 ) -> Estimates:
     """The estimates of N runs: the one place they are produced.
 
     times_s (T,); z (N, T, 3) [range_m, bearing_rad, elevation_rad]; r (N, T, 3, 3);
     observer_enu_m (N, T, 3). The estimator is the one ``filter_cfg`` configures
     (:meth:`FilterConfig.estimator`); ``store_covariance`` keeps P (for NEES) at the cost of
-    memory.
+    memory; ``on_step`` is called after each step (steps done, steps in all).
     """
     out = run(
-        filter_cfg.estimator(), times_s, z, r, observer_enu_m, store_covariance=store_covariance
-    )
+        filter_cfg.estimator(), times_s, z, r, observer_enu_m,
+        store_covariance=store_covariance, on_step=on_step,
+    )  # fmt: skip
     return Estimates(
         out.x, out.p, out.nis, out.statistic, out.maneuver, out.accepted, out.gated,
         mode_probabilities=out.mode_probabilities if out.mode_names else None,
@@ -94,20 +104,36 @@ def estimate(
 
 
 def _estimate_runs(
-    filter_cfg: FilterConfig, data: MonteCarloData, store_covariance: bool
+    filter_cfg: FilterConfig,
+    data: MonteCarloData,
+    store_covariance: bool,
+    on_step: StepReport | None = None,
 ) -> Estimates:
+    method = filter_cfg.method
+    steps = None if on_step is None else lambda done, total: on_step(method, done, total)
     return estimate(
         filter_cfg, data.times_s, data.z, measurement_covariances(data), data.observer_enu_m,
-        store_covariance,
+        store_covariance, steps,
     )  # fmt: skip
 
 
+def _draw(cfg: ScenarioConfig, runs: int, seed: int, on_step: StepReport | None) -> MonteCarloData:
+    drawn = None if on_step is None else lambda done, total: on_step(DRAW, done, total)
+    return monte_carlo(cfg, runs, seed, on_run=drawn)
+
+
 def run_scenario(
-    cfg: ScenarioConfig, runs: int, seed: int, store_covariance: bool = False
+    cfg: ScenarioConfig,
+    runs: int,
+    seed: int,
+    store_covariance: bool = False,
+    *,
+    on_step: StepReport | None = None,
 ) -> ScenarioResult:
-    """``runs`` Monte Carlo runs of ``cfg`` (run i seeded by (seed, i)), estimated and scored."""
-    data = monte_carlo(cfg, runs, seed)
-    estimates = _estimate_runs(cfg.filter, data, store_covariance)
+    """``runs`` Monte Carlo runs of ``cfg`` (run i seeded by (seed, i)), estimated and scored;
+    ``on_step`` is told how far (see :data:`StepReport`)."""
+    data = _draw(cfg, runs, seed, on_step)
+    estimates = _estimate_runs(cfg.filter, data, store_covariance, on_step)
     return evaluate(cfg, seed, scenario_truth(cfg, data), estimates)
 
 
@@ -130,20 +156,26 @@ def bound(cfg: ScenarioConfig, sigma_w_mps2: float | None = None) -> Bound:
 
 
 def compare(
-    cfg: ScenarioConfig, runs: int, seed: int, methods: tuple[str, ...] = METHODS
+    cfg: ScenarioConfig,
+    runs: int,
+    seed: int,
+    methods: tuple[str, ...] = METHODS,
+    *,
+    on_step: StepReport | None = None,
 ) -> Comparison:
-    """Every method on the same ``runs`` Monte Carlo runs of ``cfg`` (drawn once)."""
+    """Every method on the same ``runs`` Monte Carlo runs of ``cfg`` (drawn once); ``on_step``
+    is told how far (see :data:`StepReport`)."""
     unknown = sorted(set(methods) - set(METHODS))
     if unknown:
         raise ValueError(f"unknown method(s) {unknown}: expected some of {list(METHODS)}")
-    data = monte_carlo(cfg, runs, seed)
+    data = _draw(cfg, runs, seed, on_step)
     scenario = scenario_truth(cfg, data)
     out: dict[str, MethodRun] = {}
     for method in methods:
         method_cfg = cfg.model_copy(
             update={"filter": cfg.filter.model_copy(update={"method": method})}
         )
-        estimates = _estimate_runs(method_cfg.filter, data, store_covariance=True)
+        estimates = _estimate_runs(method_cfg.filter, data, True, on_step)
         out[method] = method_run(method, evaluate(method_cfg, seed, scenario, estimates))
     limit = bound(cfg)
     same = cfg.filter.sigma_w_mps2 == limit.sigma_w_mps2  # the filters' plant noise is the truth's

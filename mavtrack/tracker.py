@@ -61,6 +61,8 @@ class Track:
         self._last_observer_enu_m = np.zeros(3)
         self.update_count = 0
         self.status = TrackStatus.INITIATING
+        # a measurement flagged simulated went into it (set by the service): so are its estimates
+        self.simulated = False
 
     @property
     def state(self) -> Any:

@@ -6,6 +6,7 @@ so a run's numbers depend only on (seed, i), not on how many runs are made with 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -180,15 +181,24 @@ class MonteCarloData(ScenarioTruth):
     sigmas: Array = field(kw_only=True)  # (3,) [range_m, bearing_rad, elevation_rad], 1 sigma
 
 
-def monte_carlo(cfg: ScenarioConfig, runs: int, seed: int) -> MonteCarloData:
+def monte_carlo(
+    cfg: ScenarioConfig,
+    runs: int,
+    seed: int,
+    on_run: Callable[[int, int], None] | None = None,
+) -> MonteCarloData:
+    """``runs`` runs of ``cfg``, run i drawn from (seed, i); ``on_run`` (a progress line) is
+    called after each with the runs drawn and ``runs``."""
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
     noise = sensor_noise(cfg)
     truths, zs = [], []
-    for rng in run_rngs(seed, runs):
+    for i, rng in enumerate(run_rngs(seed, runs), start=1):
         tr = truth(cfg, rng)
         truths.append(tr)
         zs.append(noisy_measurements(tr.relative_enu_m, noise, rng))
+        if on_run is not None:
+            on_run(i, runs)
     return MonteCarloData(
         times_s=truths[0].target.times_s,
         observer_enu_m=np.stack([t.observer.position_enu_m for t in truths]),

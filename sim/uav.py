@@ -16,23 +16,25 @@ import math
 import signal
 import sys
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from mavtrack.config import ScenarioConfig
+from mavtrack.errors import OptionError
 from mavtrack.mavlink import Codec, Message, TlogWriter, dialect
 from mavtrack.mavlink.signing import SigningKey
+from mavtrack.progress import ProgressLine
 from mavtrack.service.clock import wall_usec
 from mavtrack.service.heartbeat import heartbeat as service_heartbeat
-from mavtrack.service.links import Link, open_link
+from mavtrack.service.links import Link, open_option_link
 
 from .ownship_tlog import OwnshipRecording, read_ownship_tlog
 from .truth_csv import write_truth_csv
 from .uav_plan import UavPlan, plan
 
-__all__ = ["heartbeat", "main", "run_uav"]
+__all__ = ["UavStatus", "heartbeat", "main", "run_uav"]
 
 
 def heartbeat() -> Message:
@@ -100,6 +102,40 @@ async def _heartbeats(sender: _Sender, start: float, interval_s: float) -> None:
         k += 1
 
 
+@dataclass(frozen=True)
+class UavStatus:
+    """Where a flight is, for a progress line: sim time flown of the plan's, what went out."""
+
+    sim_time_s: float
+    duration_s: float
+    messages_sent: int
+
+
+def _status_reporter(
+    plan: UavPlan,
+    sender: _Sender,
+    start: float,
+    speed: float,
+    on_progress: Callable[[UavStatus], None],
+) -> Callable[[], None]:
+    """A call that gives ``on_progress`` the flight's status at the loop's time."""
+    loop = asyncio.get_running_loop()
+    duration_s = plan.events[-1][0] if plan.events else 0.0
+
+    def report() -> None:
+        flown_s = min(max((loop.time() - start) * speed, 0.0), duration_s)
+        on_progress(UavStatus(flown_s, duration_s, sum(sender.sent.values())))
+
+    return report
+
+
+async def _every(interval_s: float, call: Callable[[], None]) -> None:
+    """``call()`` now and every ``interval_s`` of loop time until cancelled."""
+    while True:
+        call()
+        await asyncio.sleep(interval_s)
+
+
 async def run_uav(
     plan: UavPlan,
     out: str,
@@ -112,15 +148,20 @@ async def run_uav(
     heartbeat_interval_s: float = 1.0,
     stop: asyncio.Event | None = None,
     signing_key: SigningKey | None = None,
+    on_progress: Callable[[UavStatus], None] | None = None,
+    progress_interval_s: float = 0.25,
 ) -> dict[str, Any]:
     """Fly ``plan`` over the link ``out`` (e.g. ``udpout:127.0.0.1:14560``); counters back.
 
     Sim time ``t`` is sent at wall ``start + t / speed``. HEARTBEATs go out every
     ``heartbeat_interval_s`` of wall time from their own task, and once more after the last
     event, which ends the run. Setting ``stop`` ends it early, cleanly (the final heartbeat
-    is still sent and the counters say ``"stopped": true``). The truth CSV is written before
-    anything is sent; the tlog records every packet the link accepted, stamped with the wall
-    clock, and is closed on every way out, cancellation included.
+    is still sent and the counters say ``"stopped": true``). The link is opened first (a
+    :class:`mavtrack.errors.OptionError` for ``--out`` if it cannot work), then the truth CSV
+    is written, before anything is sent; the tlog records every packet the link accepted,
+    stamped with the wall clock, and is closed on every way out, cancellation included.
+    ``on_progress`` (the command's progress line) is called every ``progress_interval_s`` of
+    wall time with a :class:`UavStatus`.
     """
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be a finite number > 0, got {speed}")
@@ -128,13 +169,15 @@ async def run_uav(
         raise ValueError(f"heartbeat_interval_s must be > 0, got {heartbeat_interval_s}")
     # checks the ids before any file or socket; with a key, every packet is signed
     codec = Codec(system_id, component_id, signing_key=signing_key, clock_usec=wall_usec)
-    if truth_path is not None:
-        write_truth_csv(truth_path, plan.truth)
     loop = asyncio.get_running_loop()
     stop_event = stop if stop is not None else asyncio.Event()
-    link = await open_link(out)
+    # an OptionError naming --out for a link that cannot work (a udpin, a host that does not
+    # resolve), before any file is written
+    link = await open_option_link("--out", out, sends_first=True)
     tlog: TlogWriter | None = None
     try:
+        if truth_path is not None:
+            write_truth_csv(truth_path, plan.truth)
         if tlog_path is not None:
             Path(tlog_path).parent.mkdir(parents=True, exist_ok=True)
             tlog = TlogWriter(tlog_path)
@@ -145,9 +188,13 @@ async def run_uav(
             sending = tg.create_task(_send_events(plan.events, sender, start, speed, progress))
             beating = tg.create_task(_heartbeats(sender, start, heartbeat_interval_s))
             stopping = tg.create_task(stop_event.wait())
+            tasks = [sending, beating, stopping]
+            if on_progress is not None:
+                status = _status_reporter(plan, sender, start, speed, on_progress)
+                tasks.append(tg.create_task(_every(progress_interval_s, status)))
             await asyncio.wait((sending, stopping), return_when=asyncio.FIRST_COMPLETED)
             stopped = not sending.done()
-            for task in (sending, beating, stopping):
+            for task in tasks:
                 task.cancel()  # a cancelled child does not fail the group
         sender.send(heartbeat())  # the final heartbeat
         wall_duration_s = loop.time() - start
@@ -194,7 +241,7 @@ def main(
     """
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be a finite number > 0, got {speed}")
-    recording = read_ownship_tlog(ownship_tlog) if ownship_tlog is not None else None
+    recording = _ownship_recording(ownship_tlog) if ownship_tlog is not None else None
     flight = plan(cfg, seed, ownship=recording, sensor_messages=sensor_messages)
     if recording is not None:
         print(f"observer path: {_describe_recording(recording)}", file=sys.stderr, flush=True)
@@ -206,6 +253,12 @@ def main(
         for sig in signals:
             with contextlib.suppress(NotImplementedError):  # not on Windows' event loop
                 loop.add_signal_handler(sig, stop.set)
+        # a line a second on a terminal's stderr, from the first second on
+        progress = ProgressLine(sys.stderr, loop.time(), delay_s=1.0, interval_s=1.0)
+
+        def show(status: UavStatus) -> None:
+            progress.update(loop.time(), lambda: status_line(status, speed))
+
         try:
             return await run_uav(
                 flight,
@@ -215,8 +268,10 @@ def main(
                 truth_path=Path(truth_path) if truth_path is not None else None,
                 stop=stop,
                 signing_key=signing_key,
+                on_progress=show if progress.enabled else None,
             )
         finally:
+            progress.close()
             for sig in signals:
                 with contextlib.suppress(NotImplementedError):
                     loop.remove_signal_handler(sig)
@@ -226,6 +281,23 @@ def main(
         counters["ownship_recording"] = _recording_summary(recording)
     print(json.dumps({"process": "uav", "counters": counters}), flush=True)
     return 0
+
+
+def _ownship_recording(path: str | Path) -> OwnshipRecording:
+    """--ownship-tlog read; what makes it unflyable is an OptionError naming the option."""
+    try:
+        return read_ownship_tlog(path)
+    except ValueError as exc:
+        raise OptionError("--ownship-tlog", path, str(exc).removeprefix(f"{path}: ")) from exc
+
+
+def status_line(status: UavStatus, speed: float) -> str:
+    """``sim 12/600 s (2%) at 1x, 1234 messages sent``: the progress line of ``mavtrack sim``."""
+    share = status.sim_time_s / status.duration_s if status.duration_s > 0 else 1.0
+    return (
+        f"sim {status.sim_time_s:.0f}/{status.duration_s:.0f} s ({share:.0%}) at {speed:g}x, "
+        f"{status.messages_sent} messages sent"
+    )
 
 
 def _recording_summary(recording: OwnshipRecording) -> dict[str, Any]:

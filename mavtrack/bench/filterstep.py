@@ -40,11 +40,12 @@ from mavtrack.filter import FilterParams, Measurement, PaperFilter, range_bearin
 from mavtrack.filter.ekf import predict_relative, update
 from mavtrack.filter.initiation import initiate_runs
 from mavtrack.filter.models import Array
+from mavtrack.shipped import DEFAULT_SCENARIO, shipped_scenario
 
 from .peers import FilterPyRunner, StepInputs, StoneSoupRunner
 from .timing import Timing, measure
 
-SCENARIO = Path(__file__).resolve().parents[2] / "config" / "scenario2.toml"
+SCENARIO = shipped_scenario(DEFAULT_SCENARIO)  # installed or not, from any directory
 AGREEMENT_RTOL = 1e-6
 
 

@@ -75,6 +75,16 @@ def _figure_class() -> Any:
     return Figure
 
 
+def missing_matplotlib() -> str | None:
+    """Why no figure can be drawn (matplotlib is not installed: ``mavtrack[plots]``), or None.
+    A command given ``--plots`` without it says this in one line and does the rest."""
+    try:
+        _figure_class()
+    except RuntimeError:
+        return "matplotlib is not installed (pip install matplotlib, or the extra mavtrack[plots])"
+    return None
+
+
 def new_figure(**kwargs: Any) -> Any:
     """A matplotlib Figure (object API, no pyplot state), constrained layout; RuntimeError
     when matplotlib is not installed."""

@@ -7,6 +7,7 @@ stack, the functions a one-track tracker calls, so a run here and a live track a
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -44,11 +45,13 @@ def run(
     r: Array,
     observer_enu_m: Array,
     store_covariance: bool = True,
+    on_step: Callable[[int, int], None] | None = None,
 ) -> Run:
     """Filter N runs of T measurements of the paper's sensor.
 
     times_s (T,); z (N, T, 3) as [range_m, bearing_rad, elevation_rad]; r (N, T, 3, 3);
-    observer_enu_m (N, T, 3): the observer's position at each measurement time.
+    observer_enu_m (N, T, 3): the observer's position at each measurement time. ``on_step``
+    (a progress line) is called after each step with the steps done and T.
     """
     n_runs, n_steps = z.shape[0], z.shape[1]
     if z.shape[2] != MEAS_DIM or times_s.shape != (n_steps,):
@@ -84,6 +87,8 @@ def run(
         if ps is not None:
             ps[k] = state.p
         _record(rep, k, values, flags, mus)
+        if on_step is not None:
+            on_step(k + 1, n_steps)
 
     def run_major(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(np.swapaxes(a, 0, 1))

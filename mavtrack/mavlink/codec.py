@@ -153,8 +153,7 @@ class Codec:
         # signature check (which advances a stream's timestamp before it checks the
         # signature) never runs; SignatureVerifier checks incoming frames instead.
         self._tx = dialect.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self._mav = dialect.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self._mav.robust_parsing = True
+        self._mav = self._new_parser()  # decode() only; a datagram's frames: a parser each
         self._verifier: SignatureVerifier | None = None
         self._clock = clock_usec
         if signing_key is not None:
@@ -231,14 +230,14 @@ class Codec:
         single = self._decode_single(datagram, now)
         if single is not None:
             return single
-        self._reset_parser()
+        mav = self._new_parser()  # a datagram is a message boundary: nothing carried over
         frames: list[Frame] = []
         counts = dict.fromkeys(_REJECT_FIELDS, 0)
         chunk: bytes = datagram
         while True:
             try:
                 # The first call feeds the datagram; later calls drain what it buffered.
-                m = self._mav.parse_char(chunk)
+                m = mav.parse_char(chunk)
             except Exception:  # the edge: any parser failure on hostile bytes is a rejection
                 counts["malformed"] += 1
                 break
@@ -254,9 +253,8 @@ class Codec:
                 counts["junk_bytes"] += len(m.get_msgbuf())
             else:
                 counts[reason] += 1
-        if self._mav.buf_len() > 0:  # a frame start whose bytes ran out
+        if mav.buf_len() > 0:  # a frame start whose bytes ran out
             counts["truncated"] += 1
-        self._reset_parser()
         rejected = RejectCounts(**counts)
         self._rejected_total = self._rejected_total + rejected
         self._frames_total += len(frames)
@@ -286,13 +284,15 @@ class Codec:
         self._frames_total += 1
         return DecodeResult((Frame(m, bytes(datagram)),), _NO_REJECTS)
 
-    def _reset_parser(self) -> None:
-        # pymavlink's parser is a byte stream; a UDP datagram is a message boundary. These are
-        # the generated MAVLink class's buffer fields (see its __init__).
-        self._mav.buf = bytearray()
-        self._mav.buf_index = 0
-        self._mav.expected_length = dialect.HEADER_LEN_V1 + 2
-        self._mav.have_prefix_error = False
+    def _new_parser(self) -> Any:
+        """An empty parser in robust mode. pymavlink's parser is a byte stream and a UDP
+        datagram is a message boundary, so each datagram the general path decodes gets a new
+        one (2 us) rather than a reset of the parser's undocumented buffer fields: only its
+        public API (the constructor, ``robust_parsing``, ``parse_char``, ``buf_len``,
+        ``decode``) is used, whatever pymavlink generated the module."""
+        mav = dialect.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
+        mav.robust_parsing = True
+        return mav
 
 
 _REJECT_FIELDS: Final = tuple(f.name for f in dataclasses.fields(RejectCounts))

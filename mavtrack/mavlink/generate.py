@@ -7,10 +7,14 @@ pymavlink's mavgen does the work, for Python 3 and MAVLink 2.0: with its default
 protocol (1.0) mavgen silently drops message ids above 255, which would lose both of our
 messages. The XML files that ``mavtrack.xml`` includes are vendored in
 ``message_definitions/`` so the output does not depend on the installed pymavlink's copy of
-common.xml; it still depends on mavgen's templates, hence the exact pymavlink pin.
+common.xml; it still depends on mavgen's templates.
 
-mavgen's output is deterministic for a given input (it embeds only the XML file names, not
-their paths, and no date), so the committed module is compared byte for byte.
+The generated module is self-contained (it imports nothing of pymavlink), so mavtrack runs
+with any pymavlink its dependency range allows. The pymavlink that generated it is recorded in
+the module's header (``# mavgen: pymavlink X.Y.Z, ...``, read by :func:`generated_with`), and
+the ``test`` extra pins that version: mavgen's output is deterministic for a given input and
+pymavlink (it embeds only the XML file names, not their paths, and no date), so the committed
+module is compared byte for byte, but only with that pymavlink installed.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import re
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -43,8 +48,40 @@ class GenerationError(RuntimeError):
     """mavgen rejected the dialect; the message carries mavgen's own output."""
 
 
+_MAVGEN_LINE = re.compile(r"# mavgen: pymavlink (?P<version>\S+), ")
+
+
 def _header() -> str:
     return HEADER_LINE + f"# mavgen: pymavlink {version('pymavlink')}, Python3, MAVLink 2.0\n"
+
+
+def installed_pymavlink() -> str:
+    return version("pymavlink")
+
+
+def generated_with(output_dir: Path = GENERATED_DIR) -> str | None:
+    """The pymavlink version that generated ``output_dir/mavtrack.py`` (its header's
+    ``# mavgen:`` line), None without a module or such a line."""
+    try:
+        with (output_dir / f"{MODULE_NAME}.py").open(encoding="utf-8") as module:
+            head = [module.readline() for _ in range(2)]
+    except OSError:
+        return None
+    match = _MAVGEN_LINE.match(head[1])
+    return match["version"] if match else None
+
+
+def version_mismatch(output_dir: Path = GENERATED_DIR) -> str | None:
+    """Why a fresh generation cannot equal the committed module (another pymavlink is
+    installed than the one that generated it), or None when it should."""
+    generated, installed = generated_with(output_dir), installed_pymavlink()
+    if generated is None or generated == installed:
+        return None
+    return (
+        f"{output_dir / MODULE_NAME}.py was generated with pymavlink {generated}, "
+        f"pymavlink {installed} is installed: mavgen's output is compared only with the "
+        f"version that generated it (pip install pymavlink=={generated})"
+    )
 
 
 def render(dialect_xml: Path = DIALECT_XML, *, strict_units: bool = True) -> str:
@@ -112,6 +149,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             stale = stale_files(args.output_dir)
             for path in stale:
                 print(f"stale: {path} (run python -m mavtrack.mavlink.generate)", file=sys.stderr)
+            mismatch = version_mismatch(args.output_dir)
+            if stale and mismatch is not None:
+                print(f"note: {mismatch}", file=sys.stderr)
             return 1 if stale else 0
         print(f"wrote {generate(args.output_dir)}")
     except GenerationError as exc:

@@ -125,7 +125,9 @@ class TlogReader:
 
     After iteration, ``defect`` says how the file ends if not on a record boundary, or is None.
     ``records_by_version`` counts the well-framed records by MAVLink version (1 or 2). Each
-    iteration re-reads the file from the start (the whole file is read into memory).
+    iteration re-reads the file from the start (the whole file is read into memory); during
+    it, ``bytes_read`` is how far into the file's ``size`` bytes the records yielded so far end
+    (for a progress line), ``size`` after it.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, codec: Codec | None = None) -> None:
@@ -137,8 +139,15 @@ class TlogReader:
         self.unknown_ids: Counter[int] = Counter()
         self.records_by_version: Counter[int] = Counter()
         self.resyncs = 0
+        self.size = 0
+        self.bytes_read = 0
 
     def __iter__(self) -> Iterator[TlogRecord]:
+        self.bytes_read = 0
+        yield from self._records()
+        self.bytes_read = self.size
+
+    def _records(self) -> Iterator[TlogRecord]:
         self.defect = None
         self.rejected = RejectCounts()
         self.unknown_ids = Counter()
@@ -146,7 +155,7 @@ class TlogReader:
         self.resyncs = 0
         with open(self.path, "rb") as file:
             data = file.read()
-        size = len(data)
+        size = self.size = len(data)
         offset = 0
         last_usec: int | None = None
         while offset < size:
@@ -157,7 +166,7 @@ class TlogReader:
                 if result.frames:
                     self._count(data, offset, result.rejected)
                     last_usec = stamp
-                    offset = end
+                    offset = self.bytes_read = end
                     yield from (TlogRecord(stamp, f.raw, f.message) for f in result.frames)
                     continue
                 if (

@@ -12,6 +12,7 @@ from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import Message, dialect, track_estimate
 from mavtrack.mavlink.covariance import covariance_to_upper_triangle
 from mavtrack.mavlink.messages import MODE_PROBABILITY_LEN
+from mavtrack.track_status import TrackStatus
 from mavtrack.tracker import TrackOutput
 
 # The tracker's own block of ICAO addresses: adsb_icao_base + target id modulo this (the
@@ -19,14 +20,20 @@ from mavtrack.tracker import TrackOutput
 # address in it, so its own output can be told from traffic when it comes back as input.
 OWN_ICAO_SPAN = 0x10000
 
-ADSB_FLAGS = (
+# Every report: where the target is, and its callsign (TGTnnnnn, from the target id).
+ADSB_POSITION_FLAGS = (
     dialect.ADSB_FLAGS_VALID_COORDS
     | dialect.ADSB_FLAGS_VALID_ALTITUDE
-    | dialect.ADSB_FLAGS_VALID_HEADING
-    | dialect.ADSB_FLAGS_VALID_VELOCITY
     | dialect.ADSB_FLAGS_VALID_CALLSIGN
+)
+# Only once the track has a velocity of its own (see velocity_estimated): heading (course over
+# ground), horizontal and vertical speed.
+ADSB_VELOCITY_FLAGS = (
+    dialect.ADSB_FLAGS_VALID_HEADING
+    | dialect.ADSB_FLAGS_VALID_VELOCITY
     | dialect.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
 )
+ADSB_FLAGS = ADSB_POSITION_FLAGS | ADSB_VELOCITY_FLAGS  # a track with a velocity, not simulated
 
 
 @dataclass(frozen=True)
@@ -41,6 +48,7 @@ class Estimate:
     alt_m: float
     vel_local_enu_mps: np.ndarray  # in the target's local ENU
     age_s: float = 0.0  # since the last fused measurement (0 unless coasting or lost)
+    simulated: bool = False  # a measurement flagged SIMULATED went into the track
 
 
 def locate(
@@ -50,11 +58,12 @@ def locate(
     out: TrackOutput,
     observer_enu_m: np.ndarray,
     age_s: float = 0.0,
+    simulated: bool = False,
 ) -> Estimate:
     """Place a track output on the Earth: observer + R, velocity in the target's own frame."""
     lat, lon, alt = frame.to_geodetic(observer_enu_m + out.x[3:])
     vel_local = frame.rotation_to_local(lat, lon) @ out.x[:3]
-    return Estimate(target_id, time_usec, out, lat, lon, alt, vel_local, age_s)
+    return Estimate(target_id, time_usec, out, lat, lon, alt, vel_local, age_s, simulated)
 
 
 def course_rad(vel_enu: np.ndarray) -> float:
@@ -87,6 +96,26 @@ def estimate_message(e: Estimate) -> Message:
     )
 
 
+def velocity_estimated(out: TrackOutput) -> bool:
+    """The track's velocity is an estimate, not its initiation's prior: past INITIATING (the
+    first of a two-point start is at rest with a wide velocity) and two measurements fused
+    (a single-point start is TRACKING at once, at rest). COASTING and LOST keep it: their
+    velocity is the last estimate, carried forward."""
+    return out.status is not TrackStatus.INITIATING and out.update_count >= 2
+
+
+def adsb_flags(e: Estimate) -> int:
+    """ADSB_VEHICLE's flags for an estimate: position, altitude and callsign always; heading,
+    horizontal and vertical velocity once :func:`velocity_estimated`; SIMULATED when a
+    simulated measurement went into the track."""
+    flags = ADSB_POSITION_FLAGS
+    if velocity_estimated(e.output):
+        flags |= ADSB_VELOCITY_FLAGS
+    if e.simulated:
+        flags |= dialect.ADSB_FLAGS_SIMULATED
+    return int(flags)
+
+
 def adsb_message(e: Estimate, cfg: TrackerConfig) -> Message:
     """The estimate as ADS-B traffic, which QGroundControl and Mission Planner draw on a map."""
     v = e.vel_local_enu_mps
@@ -102,7 +131,7 @@ def adsb_message(e: Estimate, cfg: TrackerConfig) -> Message:
         callsign=f"TGT{e.target_id % 100000:05d}".encode(),
         emitter_type=dialect.ADSB_EMITTER_TYPE_UAV,
         tslc=_clamp(math.ceil(e.age_s), 0, 255),  # a GCS drops traffic older than ~15 s
-        flags=ADSB_FLAGS,
+        flags=adsb_flags(e),
         squawk=0,
     )
 

@@ -26,7 +26,7 @@ from mavtrack.config import TrackerConfig, ValidationConfig
 from mavtrack.filter.measurement import Measurement, range_bearing_elevation, relative_position
 from mavtrack.filter.models import measurement_noise
 from mavtrack.frames import LocalFrame
-from mavtrack.mavlink import TARGET_MEASUREMENT, Frame, Message
+from mavtrack.mavlink import TARGET_MEASUREMENT, Frame, MeasurementFlags, Message
 from mavtrack.ownship import OwnshipFix, OwnshipHistory, OwnshipRefusal
 from mavtrack.ownship_timeline import (
     Accepted,
@@ -328,8 +328,10 @@ class TrackerPipeline:
             events.append(Event(f"track_{status.name.lower()}", key, target_id, fix.time_s))
             predicted = aged.track.predicted(fix.time_s, fix.position_enu_m, status)
             time_usec = round(fix.time_s * 1e6)
+            observer = fix.position_enu_m
+            simulated = aged.track.simulated
             out.append(
-                locate(self.frame, target_id, time_usec, predicted, fix.position_enu_m, aged.age_s)
+                locate(self.frame, target_id, time_usec, predicted, observer, aged.age_s, simulated)
             )
         return out
 
@@ -360,9 +362,11 @@ class TrackerPipeline:
             r = measurement_noise(m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
             return range_bearing_elevation(z, r, rotation)
 
+        simulated = bool(int(m.flags) & MeasurementFlags.SIMULATED)  # the standard inputs: never
         return self._fuse(
-            key, v, m.target_id, time_s, m.time_usec, own.position_enu_m, measure, events
-        )
+            key, v, m.target_id, time_s, m.time_usec, own.position_enu_m, measure, events,
+            simulated=simulated,
+        )  # fmt: skip
 
     def _standard(
         self,
@@ -534,8 +538,11 @@ class TrackerPipeline:
         observer_enu_m: np.ndarray,
         measure: Callable[[], Measurement],
         events: list[Event],
+        simulated: bool = False,
     ) -> tuple[str | None, list[Estimate]]:
-        """One measurement into its track (started if new), in time order; the estimate."""
+        """One measurement into its track (started if new), in time order; the estimate.
+        ``simulated``: the measurement is flagged so; once one is taken into a track, the
+        track and every estimate of it are (MeasurementFlags.SIMULATED)."""
         assert self.frame is not None
         target_id = wire_target_id(track_key)
         track = v.tracks.get(track_key)
@@ -551,6 +558,7 @@ class TrackerPipeline:
         if last is not None and time_s <= last:
             return ("duplicate" if time_s == last else "out_of_order"), []
         out: TrackOutput = track.process(time_s, measure(), observer_enu_m)
+        track.simulated = track.simulated or (simulated and out.accepted)
         v.tracks.measured(track_key)
         if out.structure_changed:  # the VSIMM switched its maneuver model group
             kind = "maneuver_group_on" if out.maneuver else "maneuver_group_off"
@@ -560,7 +568,9 @@ class TrackerPipeline:
             v.tracks.remove(track_key)
             events.append(Event("track_diverged", key, target_id, time_s, "covariance"))
             return "track_diverged", []
-        estimate = locate(self.frame, target_id, time_usec, out, observer_enu_m)
+        estimate = locate(
+            self.frame, target_id, time_usec, out, observer_enu_m, simulated=track.simulated
+        )
         return ("outlier" if out.gated else None), [estimate]
 
 

@@ -32,7 +32,7 @@ from mavtrack.mavlink.signing_state import SigningStateStore, open_store, save_a
 from .binding import Address
 from .clock import wall_usec
 from .heartbeat import heartbeat, send_heartbeats
-from .links import Link, describe_open, open_link
+from .links import Link, describe_open, open_option_link
 from .pipeline import TrackerPipeline
 
 YIELD_EVERY = 64  # frames (or datagrams of junk) between yields to the loop (heartbeats, ...)
@@ -273,8 +273,10 @@ async def run_service(
     stop = stop or asyncio.Event()
     tlog = TlogWriter(tlog_path) if tlog_path is not None else None
     try:
-        inbound = await open_link(listen, queue_size=cfg.service.queue_size)
-        async with inbound, await open_link(send_to) as outbound:
+        # an OptionError naming --in or --out for a link that cannot work (a port in use, a
+        # host that does not resolve, a udpin output: the tracker sends first on it)
+        inbound = await open_option_link("--in", listen, queue_size=cfg.service.queue_size)
+        async with inbound, await open_option_link("--out", send_to, sends_first=True) as outbound:
             service = TrackerService(cfg, tlog, signing_key)
             # before the first datagram is decoded; a corrupt file raises SigningStateError
             store = open_store(signing_state, service.codec, cfg.service.log_interval_s, _log)

@@ -66,7 +66,14 @@ from mavtrack.mavlink.stream import StreamFramer
 
 from .udp import Address, LinkCounters, ReceivingLink
 
-__all__ = ["SerialLink", "StreamCounters", "StreamLink", "TcpClientLink", "TcpServerLink"]
+__all__ = [
+    "SerialLink",
+    "StreamCounters",
+    "StreamLink",
+    "TcpClientLink",
+    "TcpServerLink",
+    "os_error_reason",
+]
 
 READ_SIZE: Final = 65536
 CONNECT_TIMEOUT_S: Final = 5.0  # a host that never answers a SYN: a failure, retried
@@ -81,7 +88,7 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def _reason(exc: OSError) -> str:
+def os_error_reason(exc: OSError) -> str:
     """Why a connect or an open failed, in a few words: ``connection refused``."""
     if isinstance(exc, TimeoutError) and exc.errno is None:  # asyncio.wait_for's
         return f"no answer in {CONNECT_TIMEOUT_S:g} s"
@@ -256,7 +263,7 @@ class StreamLink(ReceivingLink):
                 self._error(exc)
                 if not waiting:  # said once an outage, not once a retry
                     waiting = True
-                    self._notice(f"waiting for {self._far_end} ({_reason(exc)}), retrying")
+                    self._notice(f"waiting for {self._far_end} ({os_error_reason(exc)}), retrying")
                 await asyncio.sleep(delay)
                 delay = min(2 * delay, self.reconnect_max_s)
                 continue

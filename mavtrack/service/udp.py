@@ -119,12 +119,13 @@ class UdpLink(ReceivingLink):
                 lambda: _Protocol(link), local_addr=(ep.host, ep.port), family=family
             )
         else:
+            # resolved first: a host that does not resolve (a gaierror) leaves no socket open
+            info = await loop.getaddrinfo(ep.host, ep.port, family=family, type=socket.SOCK_DGRAM)
             broadcast = ep.direction == "udpbcast"
             transport, _ = await loop.create_datagram_endpoint(
                 lambda: _Protocol(link), family=family, allow_broadcast=broadcast
             )
             link._broadcasting = broadcast
-            info = await loop.getaddrinfo(ep.host, ep.port, family=family, type=socket.SOCK_DGRAM)
             link._peer = info[0][4]
         sock = transport.get_extra_info("socket")
         if sock is not None:  # room for bursts: the kernel queue before ours

@@ -19,10 +19,10 @@ Two layers, as everywhere on the wire side:
   JSON line. An estimate as kept, its validation and its live line are in ``estimate``.
 - :func:`run_station` (``process``) is the process (``mavtrack station``): a ``udpin`` link and
   its tasks (``session``: receive, a 1 Hz HEARTBEAT back to the tracker once a valid
-  estimate of its came, never to a stranger, an idle watch that only the tracker's frames
-  start and reset), a CSV of every estimate and a tlog of every received packet, and on exit
-  (``outcome``) the same convergence table as ``mavtrack scenario`` when the truth is given.
-  :func:`main` wraps it with signal handling for the command line.
+  estimate of its came, never to a stranger, an idle watch that starts with the station and
+  that only the tracker's frames reset), a CSV of every estimate and a tlog of every received
+  packet, and on exit (``outcome``) the same convergence table as ``mavtrack scenario`` when
+  the truth is given. :func:`main` wraps it with signal handling for the command line.
 
 Scoring (:func:`score`, ``scoring``) puts each estimate back into the scenario's ENU frame
 (tied to ``scenario.origin``): the position through ECEF, the velocity rotated from the target's

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Final
+from types import SimpleNamespace
+from typing import Any, Final
 
 import numpy as np
 
@@ -78,6 +80,13 @@ class StationEstimate:
             update_count=int(m.update_count),
             mode_probability=tuple(float(v) for v in m.mode_probability),
         )
+
+    @classmethod
+    def from_fields(
+        cls, fields: Mapping[str, Any], system_id: int, component_id: int, wall_time_usec: int
+    ) -> StationEstimate:
+        """From the fields by wire name (as ``mavtrack replay`` gives them)."""
+        return cls.from_message(SimpleNamespace(**fields), system_id, component_id, wall_time_usec)
 
     @property
     def lat_deg(self) -> float:

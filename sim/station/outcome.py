@@ -12,7 +12,9 @@ from mavtrack.evaluation.report import format_table, to_json
 
 from ..truth_csv import read_truth_csv
 from .estimate import StationEstimate
+from .map_file import write_map_with_truth
 from .scoring import TargetScore, score_targets
+from .session import log
 
 
 def final_outcome(
@@ -23,15 +25,24 @@ def final_outcome(
     target_id: int | None,
     json_path: str | Path | None,
     plots_dir: str | Path | None,
+    map_path: str | Path | None = None,
 ) -> dict[str, Any]:
-    """``{"counters": ...}``, scored against ``truth_path`` when given (see run_station)."""
+    """``{"counters": ...}``, scored against ``truth_path`` when given (see run_station);
+    the map (with the truth when it can be read) at ``map_path``."""
     result: dict[str, Any] = {"counters": counters}
+    if map_path is not None:
+        write_map_with_truth(map_path, estimates, truth_path)
     if truth_path is None:
         if json_path is not None:
             write_json(Path(json_path), {"station": counters})
         return result
     try:
         # read at the end: the simulated UAV may write it after the station has started
+        if not Path(truth_path).exists():
+            raise ValueError(
+                f"--truth {truth_path}: no such file (not written during the run either; "
+                "'mavtrack sim --truth' writes it)"
+            )
         truth = read_truth_csv(truth_path)
         main, *others = score_targets(estimates, truth, target_id)
         scenario = main.result
@@ -61,12 +72,13 @@ def final_outcome(
         station_json = {**counters, "scored": scored, "other_targets": other_targets}
         write_json(Path(json_path), {**report, "station": station_json})
     if plots_dir is not None:
-        from mavtrack.evaluation.plots import write_figures  # matplotlib is optional
+        from mavtrack.evaluation.plots import missing_matplotlib, write_figures
 
-        try:
+        missing = missing_matplotlib()  # an optional extra: the run is scored all the same
+        if missing is None:
             write_figures(scenario, Path(plots_dir))
-        except RuntimeError as exc:  # matplotlib not installed
-            result["score_error"] = f"cannot write the figures: {exc}"
+        else:
+            log(f"--plots skipped: {missing}")
     return result
 
 

@@ -11,13 +11,16 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Final
 
+from mavtrack.errors import OptionError
 from mavtrack.mavlink import Codec, TlogWriter
 from mavtrack.mavlink.signing import SigningKey
 from mavtrack.mavlink.signing_state import DEFAULT_SAVE_INTERVAL_S, SigningStateError, open_store
 from mavtrack.service.binding import FixedAddress, SourceKey, parse_source
 from mavtrack.service.clock import wall_usec
-from mavtrack.service.links import describe_bound, describe_open, open_link
+from mavtrack.service.links import describe_bound, describe_open, open_option_link
+from mavtrack.service.stream_links import os_error_reason
 
+from ..truth_csv import read_truth_csv
 from .csv_out import EstimateCsvWriter
 from .outcome import final_outcome, leaf_messages
 from .receiver import DEFAULT_GAP_S, STATION_COMPONENT_ID, STATION_SYSTEM_ID, Station
@@ -36,6 +39,7 @@ async def run_station(
     idle_exit_s: float | None = None,
     json_path: str | Path | None = None,
     plots_dir: str | Path | None = None,
+    map_path: str | Path | None = None,
     show_interval_s: float = 1.0,
     stop: asyncio.Event | None = None,
     gap_s: float = DEFAULT_GAP_S,
@@ -47,14 +51,16 @@ async def run_station(
     signing_state_interval_s: float = DEFAULT_SAVE_INTERVAL_S,
 ) -> dict[str, Any]:
     """Receive until ``stop`` is set or ``idle_exit_s`` pass without a frame of the tracker's
-    (after its first; strangers neither start nor reset the clock); then close the files and,
-    with a truth file, score and report.
+    (counted from the start until its first: a station that hears nothing, or only strangers,
+    stops too; strangers never reset the clock); then close the files and, with a truth file,
+    score and report.
 
     Returns ``{"counters": {...}}``, plus ``"report"`` (the ``mavtrack scenario`` JSON) and
     ``"scored"`` (what was aligned) when scored, or ``"score_error"`` (a message) when scoring
-    or the figures failed (the truth file is read only then: the simulated UAV may write it
-    after the station started). A bad ``listen`` string raises ValueError, a port in use
-    OSError.
+    or the figures failed (the truth file is scored only then: the simulated UAV may write it
+    after the station started; one that is there at the start must be a truth file, see
+    :func:`check_truth_at_start`). A bad ``listen`` string raises ValueError; a link that cannot
+    be opened (a port in use, a host that does not resolve) an OptionError naming ``--in``.
     ``on_listening`` is called with the bound endpoint (``udpin:HOST:PORT``) once the link is
     open (listening, or for ``tcp:`` connecting in the background).
     ``trackers`` (``SYS/COMP[@HOST[:PORT]]``, HOST an IP address; a bad one raises
@@ -67,6 +73,8 @@ async def run_station(
     ``signing_state`` (with a key): the signing streams' last timestamps, loaded before the
     first datagram (a corrupt file raises SigningStateError, a ValueError), saved every
     ``signing_state_interval_s`` when changed and after the last datagram.
+    ``map_path``: on exit, every estimate kept (and the truth's path, when the truth file
+    can be read) as a map, GeoJSON or KML by its extension (:mod:`.map_file`).
     """
     if idle_exit_s is not None and not idle_exit_s > 0.0:
         raise ValueError(f"idle_exit_s must be > 0, got {idle_exit_s}")
@@ -79,6 +87,8 @@ async def run_station(
     if target_id is not None and not 0 <= target_id <= 0xFFFF_FFFF:
         raise ValueError(f"target_id must be a uint32, got {target_id}")
     station = Station(gap_s=gap_s, codec=codec, trackers=_parse_trackers(trackers))
+    if truth_path is not None:
+        check_truth_at_start(truth_path)
     store = open_store(signing_state, codec, SIGNING_STATE_LOG_INTERVAL_S, log)
     async with contextlib.AsyncExitStack() as files:
         csv_writer = (
@@ -88,7 +98,7 @@ async def run_station(
         if tlog_path is not None:
             Path(tlog_path).parent.mkdir(parents=True, exist_ok=True)
             tlog = files.enter_context(TlogWriter(tlog_path))
-        link = await open_link(listen)
+        link = await open_option_link("--in", listen)  # an OptionError: a port in use, ...
         files.push_async_callback(link.aclose)  # TCP, serial: what was written goes out
         session = Session(link, station, csv_writer, tlog, show_interval_s)
         bound = describe_bound(link, listen)
@@ -103,7 +113,33 @@ async def run_station(
         target_id=target_id,
         json_path=json_path,
         plots_dir=plots_dir,
+        map_path=map_path,
     )
+
+
+def check_truth_at_start(truth_path: str | Path, *, may_come: bool = True) -> None:
+    """``--truth`` as far as it can be checked before the run: a file that is there must be a
+    truth file (an OptionError otherwise: a directory, a CSV of something else, a file that
+    cannot be read). A file not there yet is said on stderr and waited for (``may_come``, the
+    station's case: the simulated UAV writes it when it starts, which is usually after the
+    station; it is read at the end), or an OptionError too (a replay's: nothing will write it)."""
+    path = Path(truth_path)
+    if not path.exists() and not may_come:
+        raise OptionError("--truth", path, "no such file")
+    if not path.exists():
+        log(
+            f"--truth {path}: not there yet; it is read when the station stops "
+            "('mavtrack sim --truth' writes it)"
+        )
+        return
+    try:
+        read_truth_csv(path)
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, IsADirectoryError):
+            problem = "a directory, not a truth file"
+        else:
+            problem = os_error_reason(exc) if isinstance(exc, OSError) else str(exc)
+        raise OptionError("--truth", path, problem.removeprefix(f"{path}: ")) from exc
 
 
 def _parse_trackers(trackers: Sequence[str]) -> dict[SourceKey, FixedAddress | None]:
@@ -141,13 +177,16 @@ def main(
     signing_state: str | Path | None = None,
     trackers: Sequence[str] = (),
     target_id: int | None = None,
+    map_path: str | Path | None = None,
 ) -> int:
     """``mavtrack station``: run until SIGINT/SIGTERM or idle; 0 on success, 1 on failure,
-    2 when the signing state file is corrupt (the station refuses to start).
+    2 when the signing state file is corrupt (the station refuses to start). An option that
+    cannot work (``--in`` a port in use, ``--truth`` not a truth file) is raised as an
+    OptionError after the JSON line, for the CLI to say (exit 2).
 
     The last line on stdout is always ``{"process": "station", "counters": {...}}`` (empty
     counters when the station could not start). Failures (scoring, including a truth file that
-    cannot be read; a port in use, a bad connection string or ``--tracker``, a file that
+    cannot be read; a bad connection string or ``--tracker``, a file that
     cannot be written) are explained on stderr. What others sent is never a failure: a target
     that cannot be scored is reported, and ``trackers``/``target_id`` are as in
     :func:`run_station`.
@@ -168,11 +207,15 @@ def main(
                 signing_state=signing_state,
                 trackers=trackers,
                 target_id=target_id,
+                map_path=map_path,
             )
         )
     except SigningStateError as exc:  # safer not to start than to accept replays
         log(str(exc))
         code = 2
+    except OptionError:  # an option that cannot work (a port in use, ...): the CLI says it, 2
+        print(json.dumps({"process": "station", "counters": counters}), flush=True)
+        raise
     except (OSError, ValueError) as exc:
         log(leaf_messages(exc)[0])
         code = 1

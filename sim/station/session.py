@@ -33,9 +33,10 @@ class Session:
     """The receive task, the 1 Hz HEARTBEAT, the idle watch and the signing-state saver.
 
     Only a frame of the tracker's from its address (``Received.from_tracker``) names the
-    link's peer (so HEARTBEATs go to the tracker, never to a stranger) and starts or restarts
-    the idle clock: until the tracker is heard, the station answers no one, and a station that
-    hears only strangers waits as one that hears nothing.
+    link's peer (so HEARTBEATs go to the tracker, never to a stranger) and restarts the idle
+    clock, which starts with the session: until the tracker is heard, the station answers no
+    one, and a station that hears only strangers stops as one that hears nothing, ``idle_exit_s``
+    after its start.
     """
 
     def __init__(
@@ -52,7 +53,8 @@ class Session:
         self.tlog = tlog
         self.show_interval_s = show_interval_s
         self.tracker_heard = asyncio.Event()  # the link has a peer: the tracker's address
-        self.last_tracker_s = 0.0  # monotonic time of the last datagram with a tracker's frame
+        # monotonic time of the last datagram with a tracker's frame (the start, before one)
+        self.last_tracker_s = 0.0
         self.heartbeats_sent = 0
         self._last_shown: dict[int, float] = {}  # target -> monotonic time of its last line
 
@@ -63,9 +65,11 @@ class Session:
         store: SigningStateStore | None = None,
         save_interval_s: float = DEFAULT_SAVE_INTERVAL_S,
     ) -> None:
-        """Until ``stop`` is set (or ``idle_exit_s`` pass without the tracker, once heard);
-        what arrived before is still recorded. With a ``store``, the signing state is saved
+        """Until ``stop`` is set (or ``idle_exit_s`` pass without the tracker: since its last
+        frame, or since the start if it was never heard); what arrived before is still
+        recorded. With a ``store``, the signing state is saved
         every ``save_interval_s`` (when it changed) and once more after the last datagram."""
+        self.last_tracker_s = time.monotonic()  # the idle clock starts now
         try:
             async with asyncio.TaskGroup() as tg:
                 tasks = [
@@ -100,10 +104,12 @@ class Session:
             await asyncio.sleep(HEARTBEAT_INTERVAL_S)
 
     async def _idle_watch(self, idle_exit_s: float, stop: asyncio.Event) -> None:
-        await self.tracker_heard.wait()
         while (remaining := self.last_tracker_s + idle_exit_s - time.monotonic()) > 0:
             await asyncio.sleep(remaining)
-        log(f"no datagram for {idle_exit_s:g} s, exiting (only the tracker's count)")
+        if self.tracker_heard.is_set():
+            log(f"no datagram for {idle_exit_s:g} s, exiting (only the tracker's count)")
+        else:
+            log(f"no datagram from a tracker in {idle_exit_s:g} s since the start, exiting")
         stop.set()
 
     async def _save_every(self, store: SigningStateStore, interval_s: float) -> None:

@@ -23,7 +23,7 @@ from mavtrack.mavlink.install_dialect import DIALECT_NAME
 from mavtrack.replay import replay
 from tests.conftest import ROOT
 from tests.integration.procs import short_scenario_file
-from tests.mavlink.test_tlog import pymavlink_overlay
+from tests.mavlink.test_tlog import mavlogdump, pymavlink_overlay
 
 
 def mavlogdump_types(tlog: Path, site: Path) -> Counter[str]:
@@ -33,8 +33,7 @@ def mavlogdump_types(tlog: Path, site: Path) -> Counter[str]:
         "MAVLINK_DIALECT": DIALECT_NAME,
     }
     dump = subprocess.run(
-        [sys.executable, "-m", "pymavlink.tools.mavlogdump", "--dialect", DIALECT_NAME,
-         "--format", "json", str(tlog)],
+        [*mavlogdump(), "--dialect", DIALECT_NAME, "--format", "json", str(tlog)],
         env=env, capture_output=True, text=True, check=True,
     )  # fmt: skip
     return Counter(

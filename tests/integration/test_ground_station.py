@@ -24,17 +24,22 @@ from mavtrack.geodesy import enu_to_geodetic, geodetic_to_ecef
 from mavtrack.mavlink import TRACK_ESTIMATE, TRACK_ESTIMATE_ID, Codec
 from mavtrack.service.pipeline import TrackerPipeline
 from mavtrack.sim.uav_plan import UavPlan, plan
+from mavtrack.track_status import TrackStatus
 from tests.conftest import without_maneuver
+from tests.service.conftest import measurement_frame, ownship_frame
 
 QGC_MAX_TIME_SINCE_LAST_SEEN_S = 15  # ADSBVehicleManager's kMaxTimeSinceLastSeen
-VALID = (
+POSITION = (  # every report
     common.ADSB_FLAGS_VALID_COORDS
     | common.ADSB_FLAGS_VALID_ALTITUDE
-    | common.ADSB_FLAGS_VALID_HEADING
-    | common.ADSB_FLAGS_VALID_VELOCITY
     | common.ADSB_FLAGS_VALID_CALLSIGN
+)
+VELOCITY = (  # once the track's velocity is estimated: not while it is initiating
+    common.ADSB_FLAGS_VALID_HEADING
+    | common.ADSB_FLAGS_VALID_VELOCITY
     | common.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
 )
+VALID = POSITION | VELOCITY
 
 
 def stock_decoder() -> Any:
@@ -94,7 +99,7 @@ def test_adsb_vehicle_is_filled_as_qgroundcontrol_reads_it(tracked) -> None:
         assert adsb.ICAO_address == TrackerConfig().service.adsb_icao_base + 1
         assert adsb.callsign == "TGT00001"  # 8 characters and the NUL of char[9]
         assert adsb.tslc <= QGC_MAX_TIME_SINCE_LAST_SEEN_S  # else QGC drops the report
-        assert adsb.flags & VALID == VALID  # coordinates first: QGC creates no traffic without
+        assert adsb.flags & POSITION == POSITION  # QGC creates no traffic without coordinates
         assert adsb.altitude_type == common.ADSB_ALTITUDE_TYPE_GEOMETRIC
         assert adsb.emitter_type == common.ADSB_EMITTER_TYPE_UAV
         assert 0 <= adsb.heading < 36000
@@ -135,3 +140,41 @@ def test_the_traffic_is_where_the_target_is(tracked, flight: UavPlan) -> None:
         course = math.degrees(math.atan2(v[k, 0], v[k, 1])) % 360.0
         assert abs((adsb.heading / 100.0 - course + 180.0) % 360.0 - 180.0) < 3.0, k
         assert abs(adsb.hor_velocity / 100.0 - math.hypot(v[k, 0], v[k, 1])) < 3.0, k
+
+
+def test_the_flags_say_what_is_known_and_that_it_is_simulated(tracked) -> None:
+    """The first estimate of a two-point start is INITIATING (at rest, its velocity a prior):
+    position only. From the second on, heading and both speeds are valid. The sim's
+    measurements carry MAVTRACK_MEASUREMENT_FLAGS_SIMULATED: every report of the track is
+    ADSB_FLAGS_SIMULATED, as common.xml reads it."""
+    statuses = [TrackStatus(row["wire"].status) for row in tracked]
+    assert statuses[0] is TrackStatus.INITIATING
+    assert set(statuses[1:]) == {TrackStatus.TRACKING}
+    flags = [row["stock"][1].flags for row in tracked]
+    assert flags[0] == POSITION | common.ADSB_FLAGS_SIMULATED
+    assert set(flags[1:]) == {VALID | common.ADSB_FLAGS_SIMULATED}
+
+
+def test_a_real_sensor_s_track_is_not_simulated() -> None:
+    """The same measurements without the flag (a real sensor's): no ADSB_FLAGS_SIMULATED, on
+    any report, coasting and lost ones included; the velocity flags as for the sim's."""
+    uav, tracker = Codec(1, 1), Codec(1, 191)
+    pipeline, stock = TrackerPipeline(TrackerConfig()), stock_decoder()
+    reports: list[tuple[TrackStatus, int]] = []
+    for k in range(30 * 5 + 1):  # ownship at 5 Hz for 30 s, measured at 1 Hz for the first 10
+        t = k / 5
+        datagrams = [ownship_frame(uav, t)]
+        if k % 5 == 0 and t <= 10.0:
+            datagrams.append(measurement_frame(uav, t, None))
+        for raw in datagrams:
+            for f in Codec(0, 0).decode(raw).frames:
+                decision = pipeline.handle(f)
+                for e, m in zip(decision.estimates, decision.messages[1::2], strict=True):
+                    (adsb,) = stock.parse_buffer(tracker.encode(m)) or []
+                    reports.append((e.output.status, adsb.flags))
+    statuses = [s for s, _ in reports]
+    assert statuses == [
+        TrackStatus.INITIATING, *[TrackStatus.TRACKING] * 10, TrackStatus.COASTING,
+        TrackStatus.LOST,
+    ]  # fmt: skip
+    assert [f for _, f in reports] == [POSITION, *[VALID] * 12]

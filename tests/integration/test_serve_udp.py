@@ -14,7 +14,7 @@ from mavtrack.config import FilterConfig, TrackerConfig
 from mavtrack.mavlink import Codec, TlogReader
 from mavtrack.replay import replay
 from mavtrack.service import serve
-from mavtrack.service.links import Link, open_link
+from mavtrack.service.links import Link, open_option_link
 from mavtrack.service.serve import run_service
 from mavtrack.service.udp import UdpLink
 from tests.service.conftest import measurement_frame, ownship_frame
@@ -108,12 +108,12 @@ async def _station_talks_back(monkeypatch: pytest.MonkeyPatch) -> tuple[dict[str
     never drops, so only the service's reading decides whether the queue overflows."""
     opened: list[Link] = []
 
-    async def recording(endpoint: str, *args: Any, **kwargs: Any) -> Link:
-        link = await open_link(endpoint, *args, **kwargs)
+    async def recording(option: str, endpoint: str, **kwargs: Any) -> Link:
+        link = await open_option_link(option, endpoint, **kwargs)
         opened.append(link)
         return link
 
-    monkeypatch.setattr(serve, "open_link", recording)
+    monkeypatch.setattr(serve, "open_option_link", recording)
     stop = asyncio.Event()
     ready: asyncio.Future[int] = asyncio.get_running_loop().create_future()
     async with await UdpLink.open("udpin:127.0.0.1:0") as station:

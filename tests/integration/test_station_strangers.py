@@ -182,14 +182,17 @@ def test_station_believes_only_the_tracker(
 # -- before the tracker is heard --------------------------------------------------------------
 
 
+IDLE_EXIT_S = 2.0  # the station's, from its start until the tracker is heard, then from it
+
+
 async def _strangers_first(trackers: tuple[str, ...]) -> dict[str, Any]:
     """A stranger talks (with ids of its own and the tracker's) before and after the tracker's
-    one estimate; the station's idle exit is 0.3 s."""
+    one estimate; the station's idle exit is IDLE_EXIT_S."""
     listening: asyncio.Future[str] = asyncio.get_running_loop().create_future()
     task = asyncio.create_task(
         run_station(
             "udpin:127.0.0.1:0",
-            idle_exit_s=0.3,
+            idle_exit_s=IDLE_EXIT_S,
             trackers=trackers,
             on_listening=listening.set_result,
         )
@@ -197,10 +200,10 @@ async def _strangers_first(trackers: tuple[str, ...]) -> dict[str, Any]:
     dest = ("127.0.0.1", int((await asyncio.wait_for(listening, TIMEOUT_S)).rsplit(":", 1)[1]))
     own, as_tracker = Codec(7, 191), Codec(1, 191)
     with _socket() as stranger, _socket() as tracker:
-        for _ in range(10):  # 1 s of a stranger's heartbeats, more than the idle exit
+        for _ in range(10):  # a stranger's heartbeats, its own and with the tracker's ids
             stranger.sendto(own.encode(heartbeat()), dest)
             stranger.sendto(as_tracker.encode(heartbeat()), dest)
-            await asyncio.sleep(0.1)
+            await asyncio.sleep(0)
         still_up = not task.done()
         tracker.sendto(Codec(1, 191).encode(estimate()), dest)
         t_estimate = time.monotonic()
@@ -219,17 +222,49 @@ async def _strangers_first(trackers: tuple[str, ...]) -> dict[str, Any]:
 
 
 @pytest.mark.parametrize("trackers", [(), ("1/191",)], ids=["first_heard", "configured_ids"])
-def test_strangers_heard_first_are_not_answered_and_start_no_idle_clock(
+def test_strangers_heard_first_are_not_answered_and_do_not_reset_the_idle_clock(
     trackers: tuple[str, ...],
 ) -> None:
     r = asyncio.run(_strangers_first(trackers))
     c = r["outcome"]["counters"]
-    assert r["still_up"]  # a station that heard only strangers waits as one that heard nothing
-    assert 0.3 <= r["up_after_s"] < 3.0  # the tracker's estimate started the clock
+    assert r["still_up"]
+    # the tracker's estimate restarted the clock; the stranger, talking on, did not (it would
+    # have kept the station up until the timeout)
+    assert r["up_after_s"] >= IDLE_EXIT_S
     assert r["to_stranger"] == 0 and r["to_tracker"] >= 1 and c["heartbeats_sent"] >= 1
     assert c["link"]["peer_changes"] == 0 and c["link"]["send_without_peer"] == 0
     assert c["estimates"] == 1 and c["tracker"]["sources"] == ["1/191"]
     assert c["messages"]["HEARTBEAT"] >= 20 and c["refused_estimates"] == {}
+
+
+def test_a_station_that_hears_only_strangers_stops_after_the_idle_exit(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The idle clock starts with the station: strangers talking all along do not hold it."""
+
+    async def go() -> tuple[dict[str, Any], float]:
+        listening: asyncio.Future[str] = asyncio.get_running_loop().create_future()
+        t_start = time.monotonic()
+        task = asyncio.create_task(
+            run_station("udpin:127.0.0.1:0", idle_exit_s=0.5, on_listening=listening.set_result)
+        )
+        port = int((await asyncio.wait_for(listening, TIMEOUT_S)).rsplit(":", 1)[1])
+        own, as_tracker = Codec(7, 191), Codec(1, 191)
+        with _socket() as stranger:
+            while not task.done() and time.monotonic() - t_start < TIMEOUT_S:
+                stranger.sendto(own.encode(heartbeat()), ("127.0.0.1", port))
+                stranger.sendto(as_tracker.encode(heartbeat()), ("127.0.0.1", port))
+                await asyncio.sleep(0.05)
+        outcome: dict[str, Any] = await asyncio.wait_for(task, TIMEOUT_S)
+        return outcome, time.monotonic() - t_start
+
+    outcome, up_s = asyncio.run(go())
+    c = outcome["counters"]
+    assert up_s >= 0.5 and c["estimates"] == 0 and c["heartbeats_sent"] == 0
+    assert c["messages"]["HEARTBEAT"] >= 2  # it heard the stranger, and stopped all the same
+    assert "station: no datagram from a tracker in 0.5 s since the start, exiting" in (
+        capsys.readouterr().err
+    )
 
 
 # -- the options: --tracker and --target ---------------------------------------------------------

@@ -17,6 +17,7 @@ from typing import Any
 import pytest
 
 from mavtrack.config import ScenarioConfig
+from mavtrack.errors import OptionError
 from mavtrack.mavlink import Codec, Message, TlogReader
 from mavtrack.service.udp import UdpLink
 from mavtrack.sim.station import CSV_COLUMNS, run_station
@@ -214,6 +215,31 @@ def test_station_scores_against_the_truth(
     assert "before   course" in out
 
 
+@pytest.mark.slow
+def test_station_without_matplotlib_scores_and_says_so(
+    tmp_path: Path,
+    scenario2: ScenarioConfig,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    for name in ("matplotlib", "matplotlib.figure"):  # as if not installed (the plots extra)
+        monkeypatch.setitem(sys.modules, name, None)
+    straight = without_maneuver(scenario2, 0.0)
+    cfg = straight.model_copy(update={"run": straight.run.model_copy(update={"duration_s": 30.0})})
+    record = truth_record(cfg, seed=11)
+    write_truth_csv(tmp_path / "truth.csv", record)
+    outcome = asyncio.run(_scored(tmp_path, truth_estimates(record)))
+
+    assert "score_error" not in outcome and outcome["scored"]["estimates_scored"] == 30
+    assert (tmp_path / "out" / "station.json").is_file()
+    assert not (tmp_path / "figures").exists()
+    err = [line for line in capsys.readouterr().err.splitlines() if "matplotlib" in line]
+    assert err == [
+        "station: --plots skipped: matplotlib is not installed (pip install matplotlib, "
+        "or the extra mavtrack[plots])"
+    ]
+
+
 def test_stop_before_any_datagram_and_a_failed_score(
     tmp_path: Path, scenario2: ScenarioConfig
 ) -> None:
@@ -237,7 +263,9 @@ def test_stop_before_any_datagram_and_a_failed_score(
     assert "no estimates" in json.loads((tmp_path / "s.json").read_text())["score_error"]
 
 
-def test_a_bad_or_missing_truth_file_is_a_score_error(tmp_path: Path) -> None:
+def test_a_bad_truth_file_stops_the_start_and_a_missing_one_is_a_score_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bad = tmp_path / "truth.csv"
     bad.write_text("time_s\n0\n")
 
@@ -246,8 +274,14 @@ def test_a_bad_or_missing_truth_file_is_a_score_error(tmp_path: Path) -> None:
         stop.set()
         return await run_station("udpin:127.0.0.1:0", truth_path=truth_path, stop=stop)
 
-    assert "not a mavtrack truth file" in asyncio.run(go(bad))["score_error"]
-    assert "FileNotFoundError" in asyncio.run(go(tmp_path / "missing.csv"))["score_error"]
+    with pytest.raises(OptionError, match=f"--truth {bad}: not a mavtrack truth file") as raised:
+        asyncio.run(go(bad))  # there at the start: checked then, before the link is opened
+    assert raised.value.option == "--truth"
+    assert "listening on" not in capsys.readouterr().err
+    missing = tmp_path / "missing.csv"  # not there yet: said at the start, an error at the end
+    error = asyncio.run(go(missing))["score_error"]
+    assert error.startswith(f"--truth {missing}: no such file (not written during the run")
+    assert f"station: --truth {missing}: not there yet" in capsys.readouterr().err
 
 
 # -- the process: main() under signals ---------------------------------------------------------

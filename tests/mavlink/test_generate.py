@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -15,17 +16,47 @@ from mavtrack.mavlink.generate import (
     GENERATED_DIR,
     HEADER_LINE,
     GenerationError,
+    generated_with,
+    installed_pymavlink,
     render,
     stale_files,
+    version_mismatch,
 )
 from mavtrack.mavlink.messages import TARGET_MEASUREMENT_ID, TRACK_ESTIMATE_ID
+from tests.conftest import ROOT
 
 PYMAVLINK_V20 = Path(pymavlink.__file__).parent / "dialects" / "v20"
 OUR_IDS = {TARGET_MEASUREMENT_ID, TRACK_ESTIMATE_ID}
 VENDORED_COMMON = "message_definitions/common.xml"
 INCLUDE = f"<include>{VENDORED_COMMON}</include>"
 
+# mavgen's output (and pymavlink's copy of the XML) are compared only with the pymavlink that
+# generated the committed module (the test extra pins it); mavtrack runs with a range.
+MISMATCH = version_mismatch()
+same_pymavlink = pytest.mark.skipif(MISMATCH is not None, reason=MISMATCH or "")
 
+
+def test_the_generating_version_is_recorded_and_pinned_for_the_tests() -> None:
+    generating = generated_with()
+    assert generating is not None and re.fullmatch(r"\d+\.\d+\.\d+", generating)
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    # users get a range; the test extra pins the version the byte-for-byte check needs
+    runtime = [d for d in project["dependencies"] if d.startswith("pymavlink")]
+    assert runtime and "==" not in runtime[0], runtime
+    assert f"pymavlink=={generating}" in project["optional-dependencies"]["test"]
+
+
+def test_a_version_mismatch_is_named(tmp_path: Path) -> None:
+    module = tmp_path / "mavtrack.py"
+    module.write_text(HEADER_LINE + "# mavgen: pymavlink 0.0.1, Python3, MAVLink 2.0\n")
+    assert generated_with(tmp_path) == "0.0.1"
+    reason = version_mismatch(tmp_path)
+    assert reason is not None
+    assert "pymavlink 0.0.1" in reason and f"pymavlink {installed_pymavlink()}" in reason
+    assert generated_with(tmp_path / "nowhere") is None and version_mismatch(tmp_path / "x") is None
+
+
+@same_pymavlink
 def test_committed_module_is_what_the_generator_writes(tmp_path: Path) -> None:
     written = generate.generate(output_dir=tmp_path)
     assert written == tmp_path / "mavtrack.py"
@@ -43,6 +74,7 @@ def test_generated_files_are_marked() -> None:
     assert "do not edit" in HEADER_LINE and "python -m mavtrack.mavlink.generate" in HEADER_LINE
 
 
+@same_pymavlink  # renders the vendored XML, which an older mavgen's schema refuses
 def test_check_mode_reports_a_hand_edit(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     generate.generate(output_dir=tmp_path)
     assert generate.main(["--check", "--output-dir", str(tmp_path)]) == 0
@@ -52,6 +84,7 @@ def test_check_mode_reports_a_hand_edit(tmp_path: Path, capsys: pytest.CaptureFi
     assert "stale" in capsys.readouterr().err
 
 
+@same_pymavlink
 def test_vendored_definitions_match_the_pinned_pymavlink() -> None:
     # The pin and the vendored copies move together; a mismatch means one was updated alone.
     vendored = DIALECT_XML.parent / "message_definitions"
@@ -103,6 +136,7 @@ def test_dialect_generates_together_with_all_xml(tmp_path: Path) -> None:
     assert "MAVLINK_MSG_ID_AIRLINK_AUTH = 52000" in module  # all.xml's content is in too
 
 
+@same_pymavlink  # renders the vendored XML, which an older mavgen's schema refuses
 def test_mavgen_does_reject_a_duplicate_id(tmp_path: Path) -> None:
     # The control for the test above: reuse HEARTBEAT's id 0 and mavgen must refuse.
     text = with_absolute_include(DIALECT_XML.read_text(encoding="utf-8"))
@@ -111,6 +145,7 @@ def test_mavgen_does_reject_a_duplicate_id(tmp_path: Path) -> None:
         render(throwaway_dialect(tmp_path, text))
 
 
+@same_pymavlink  # renders the vendored XML, which an older mavgen's schema refuses
 def test_invalid_xml_is_a_generation_error(tmp_path: Path) -> None:
     text = with_absolute_include(DIALECT_XML.read_text(encoding="utf-8"))
     with pytest.raises(GenerationError, match="floaty"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -196,6 +197,14 @@ def test_writer_rejects_what_is_not_one_packet(tmp_path: Path) -> None:
 # --- interoperability with pymavlink's own tools --------------------------------------------
 
 
+def mavlogdump() -> list[str]:
+    """The command of pymavlink's mavlogdump: a module from pymavlink 2.4.50 on, before that
+    only the ``mavlogdump.py`` script installed beside the interpreter."""
+    if importlib.util.find_spec("pymavlink.tools") is not None:
+        return [sys.executable, "-m", "pymavlink.tools.mavlogdump"]
+    return [sys.executable, str(Path(sys.executable).parent / "mavlogdump.py")]
+
+
 def pymavlink_overlay(root: Path) -> Path:
     """A pymavlink importable from ``root``: the installed one, file for file (symlinks), with
     real directories for pymavlink/ and dialects/v20/ so the documented install step can add
@@ -236,7 +245,7 @@ def test_mavlogdump_lists_our_messages(tmp_path: Path) -> None:
     assert str(overlay_v20) in install.stdout
     dump = subprocess.run(
         [
-            *(sys.executable, "-m", "pymavlink.tools.mavlogdump"),
+            *mavlogdump(),
             *("--dialect", DIALECT_NAME, "--format", "json", str(log)),
         ],
         env=env,

@@ -23,7 +23,7 @@ from mavtrack.config import ScenarioConfig, TrackerConfig
 from mavtrack.demo import LISTENING
 from mavtrack.mavlink import Codec, SerialEndpoint, TcpEndpoint, dialect
 from mavtrack.mavlink.stream import StreamFramer
-from mavtrack.service.links import Link, describe_open, open_link
+from mavtrack.service.links import Link, describe_open, open_link, open_option_link
 from mavtrack.service.serve import run_service
 from mavtrack.service.stream_links import SerialLink, TcpClientLink, TcpServerLink
 from mavtrack.service.udp import UdpLink
@@ -534,10 +534,10 @@ class _ClosingSpy:
 def _spy_on_open_link(monkeypatch: pytest.MonkeyPatch, module: Any) -> list[str]:
     calls: list[str] = []
 
-    async def spying(endpoint: str, *args: Any, **kwargs: Any) -> Any:
-        return _ClosingSpy(await open_link(endpoint, *args, **kwargs), calls)
+    async def spying(option: str, endpoint: str, **kwargs: Any) -> Any:
+        return _ClosingSpy(await open_option_link(option, endpoint, **kwargs), calls)
 
-    monkeypatch.setattr(module, "open_link", spying)
+    monkeypatch.setattr(module, "open_option_link", spying)
     return calls
 
 
