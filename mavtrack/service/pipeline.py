@@ -394,7 +394,13 @@ class TrackerPipeline:
         if isinstance(own, OwnshipRefusal):
             return own.value, []
         z, r = geo_fix_position(self.frame, fix, own.position_enu_m)
-        return self._position(key, v, fix.key, time_s, own.position_enu_m, z, r, events)
+        if not float(np.linalg.norm(z)) <= self.cfg.validation.max_range_m:
+            return "range_beyond_limit", []
+        observer = own.position_enu_m
+        return self._fuse(
+            key, v, fix.key, time_s, round(time_s * 1e6), observer,
+            lambda: relative_position(z, r), events,
+        )  # fmt: skip
 
     def _pointing(
         self,
@@ -498,35 +504,14 @@ class TrackerPipeline:
             return own.value, []
         if not range_m <= self.cfg.validation.max_range_m:
             return "range_beyond_limit", []
-        measurement = line_of_sight_measurement(
-            self.frame, own.position_enu_m, direction_ned, range_m, range_sigma_m, angle_sigma_rad
-        )
-        time_usec = round(time_s * 1e6)
-        observer = own.position_enu_m
-        return self._fuse(
-            key, v, track_key, time_s, time_usec, observer, lambda: measurement, events
-        )
-
-    def _position(
-        self,
-        key: tuple[int, int],
-        v: Vehicle,
-        track_key: TrackKey,
-        time_s: float,
-        observer_enu_m: np.ndarray,
-        z: np.ndarray,
-        r: np.ndarray,
-        events: list[Event],
-    ) -> tuple[str | None, list[Estimate]]:
-        """A relative position (tracker ENU) with its covariance into its track."""
-        if not float(np.linalg.norm(z)) <= self.cfg.validation.max_range_m:
-            return "range_beyond_limit", []
-        time_usec = round(time_s * 1e6)
+        frame, observer = self.frame, own.position_enu_m
 
         def measure() -> Measurement:
-            return relative_position(z, r)
+            return line_of_sight_measurement(
+                frame, observer, direction_ned, range_m, range_sigma_m, angle_sigma_rad
+            )
 
-        return self._fuse(key, v, track_key, time_s, time_usec, observer_enu_m, measure, events)
+        return self._fuse(key, v, track_key, time_s, round(time_s * 1e6), observer, measure, events)
 
     def _fuse(
         self,
