@@ -42,8 +42,9 @@ from mavtrack.filter.initiation import initiate_runs
 from mavtrack.filter.models import Array
 from mavtrack.shipped import DEFAULT_SCENARIO, shipped_scenario
 
+from .interleave import interleaved
 from .peers import FilterPyRunner, StepInputs, StoneSoupRunner
-from .timing import Timing, measure
+from .timing import Timing
 
 SCENARIO = shipped_scenario(DEFAULT_SCENARIO)  # installed or not, from any directory
 AGREEMENT_RTOL = 1e-6
@@ -233,11 +234,14 @@ def run_filter_step(
             raise AssertionError(f"{name} disagrees with mavtrack: {agreements[name]}")
     n = len(inputs.steps)
     n_ss = n if stonesoup_steps is None else min(n, stonesoup_steps)
-    timings = {
-        "mavtrack": measure(mt.time_all, repeats),
-        "mavtrack_core": measure(core.time_all, repeats),
-        "filterpy": measure(fp.time_all, repeats),
-        "stonesoup": measure(lambda: ss.time_all(inputs.k0 + 1 + n_ss), repeats),
+    runners = {
+        "mavtrack": mt.time_all,
+        "mavtrack_core": core.time_all,
+        "filterpy": fp.time_all,
+        "stonesoup": lambda: ss.time_all(inputs.k0 + 1 + n_ss),
     }
+    # in rounds, one repeat of each per round: the ratios compare times under the same load
+    found = interleaved([(fn, repeats, 1) for fn in runners.values()])
+    timings = dict(zip(runners, found, strict=True))
     steps_of = {"mavtrack": n, "mavtrack_core": n, "filterpy": n, "stonesoup": n_ss}
     return StepFigure(n, timings, steps_of, agreements)

@@ -10,6 +10,13 @@ bearing residual); mavtrack runs its IMM's ``predict`` and ``update``
 open (as in figure 1) since FilterPy has none; each library's measurements are made before the
 timing, in its own form. Their estimates, covariances and mode probabilities are compared at
 every step before anything is timed. Stone Soup has no IMM.
+
+Beside them, the VSIMM's one-track step (:class:`mavtrack.filter.Vsimm`, the scenario's own
+configuration with ``method = "vsimm"``, given to :func:`run_imm_step`): its ``predict`` and
+``update`` over the same measurements, the straight model alone until its test fires at the
+turn, then the IMM's group and a re-run of the last steps. It has no peer of its own (FilterPy
+has no VSIMM); its time is reported beside the IMMEstimator's, with no target, and its
+estimates are not compared (another estimator).
 """
 
 from __future__ import annotations
@@ -19,10 +26,11 @@ from typing import Any
 
 import numpy as np
 
-from mavtrack.filter import Imm, ImmParams
+from mavtrack.filter import Imm, ImmParams, Vsimm
 from mavtrack.filter.models import Array
 
 from .filterstep import Agreement, agreement, measurements, plain_params
+from .interleave import interleaved
 from .peers import (
     StepInputs,
     _filterpy_h_jacobian,
@@ -30,7 +38,7 @@ from .peers import (
     _filterpy_residual,
     filterpy_ekf,
 )
-from .timing import Timing, measure
+from .timing import Timing
 
 MU_TOLERANCE = 1e-6  # mode probabilities: absolute
 
@@ -62,6 +70,34 @@ class MavtrackImmRunner:
                 raise AssertionError(f"step {k} was gated: the gate should be open")
             xs[k], ps[k], mus[k] = state.x, state.p, state.mode_probabilities
         return xs, ps, mus
+
+    def time_all(self) -> None:
+        inp, est, dts, ms = self.inputs, self.estimator, self.dts, self.measurements
+        state = est.start(inp.x0, inp.p0)
+        for k in inp.steps:
+            state, _ = est.update(est.predict(state, dts[k], inp.displacement_enu_m[k]), ms[k])
+
+
+class MavtrackVsimmRunner:
+    """The VSIMM's one-track ``predict`` + ``update`` over the inputs (timed, not compared)."""
+
+    name = "mavtrack_vsimm"
+
+    def __init__(self, inputs: StepInputs, estimator: Vsimm) -> None:
+        self.inputs = inputs
+        self.estimator = estimator
+        self.dts = inputs.dts
+        self.measurements = measurements(inputs)
+
+    def switches(self) -> int:
+        """How many times the structure changed over the inputs (the group is exercised)."""
+        inp, est, n = self.inputs, self.estimator, 0
+        state = est.start(inp.x0, inp.p0)
+        for k in inp.steps:
+            prior = est.predict(state, self.dts[k], inp.displacement_enu_m[k])
+            state, rep = est.update(prior, self.measurements[k])
+            n += bool(rep.structure_changed)
+        return n
 
     def time_all(self) -> None:
         inp, est, dts, ms = self.inputs, self.estimator, self.dts, self.measurements
@@ -129,13 +165,15 @@ class ImmStepFigure:
     timings: dict[str, Timing]
     agreement: Agreement
     max_abs_mu: float
+    vsimm_switches: int | None = None  # structure changes of the timed VSIMM run, if any
 
     def per_step_us(self, name: str) -> float:
         return self.timings[name].median_s / self.steps * 1e6
 
 
-def run_imm_step(inputs: StepInputs, repeats: int) -> ImmStepFigure:
-    """Check that the two agree, then time each over the same steps."""
+def run_imm_step(inputs: StepInputs, repeats: int, vsimm: Vsimm | None = None) -> ImmStepFigure:
+    """Check that the two agree, then time each over the same steps (and ``vsimm``'s, if
+    given, as ``mavtrack_vsimm``)."""
     mt, fp = MavtrackImmRunner(inputs), FilterPyImmRunner(inputs)
     (x_ref, p_ref, mu_ref), (x, p, mu) = mt.run(), fp.run()
     agree = agreement((x_ref, p_ref), (x, p))
@@ -143,5 +181,12 @@ def run_imm_step(inputs: StepInputs, repeats: int) -> ImmStepFigure:
     max_mu = float(np.max(np.abs(mu[done] - mu_ref[done])))
     if not agree.ok or max_mu > MU_TOLERANCE:
         raise AssertionError(f"FilterPy's IMM disagrees with mavtrack's: {agree}, mu {max_mu}")
-    timings = {"mavtrack": measure(mt.time_all, repeats), "filterpy": measure(fp.time_all, repeats)}
-    return ImmStepFigure(len(inputs.steps), timings, agree, max_mu)
+    runners = {"mavtrack": mt.time_all, "filterpy": fp.time_all}
+    vs = None if vsimm is None else MavtrackVsimmRunner(inputs, vsimm)
+    if vs is not None:
+        runners["mavtrack_vsimm"] = vs.time_all
+    # in rounds, one repeat of each per round: the ratios compare times under the same load
+    found = interleaved([(fn, repeats, 1) for fn in runners.values()])
+    timings = dict(zip(runners, found, strict=True))
+    switches = None if vs is None else vs.switches()
+    return ImmStepFigure(len(inputs.steps), timings, agree, max_mu, switches)

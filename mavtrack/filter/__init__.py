@@ -1,4 +1,4 @@
-"""Pure math of the estimators: numpy and scipy only, no I/O, no clock, no project imports.
+"""Pure math of the estimators: numpy only (scipy is not imported), no I/O, no clock.
 
 One interface (:mod:`.estimator`): ``start``, ``predict``, ``update``, and the :class:`Report`
 of what was decided, implemented by the paper's filter (:class:`PaperFilter`), the IMM

@@ -5,11 +5,12 @@ with ``P`` (6, 6) or on a stack of states (N, 6) with (N, 6, 6), which is how
 :mod:`mavtrack.filter.monte_carlo` runs many Monte Carlo runs at once.
 
 Speed (``mavtrack bench``): numpy's per-call overhead (about a microsecond) dominates on 6x6
-arrays, so one track takes a scalar path (plain floats for h, H, S^-1 and the innovation,
-``ndarray.dot`` for the 6x6 products) and a stack uses the structure of the model: H's velocity
-columns are zero, S is 3x3 and inverted by its cofactors (``np.linalg.solve`` loops a LAPACK
-call per matrix), and the paper's transition is applied as block formulas. Both paths compute
-the same equations and agree to rounding (tests/filter/test_one_track_path.py).
+arrays, so one track takes the float kernels of :mod:`.scalar` (the structure of F and H written
+out, the Joseph form on the upper triangle), and a stack uses the structure of the model: H's
+velocity columns are zero, S is 3x3 and inverted by its cofactors (``np.linalg.solve`` loops a
+LAPACK call per matrix), and the paper's transition is applied as block formulas. The stacked
+path is the reference: both compute the same equations and agree to rounding over whole
+scenario runs (tests/filter/test_one_track_path.py, tests/filter/test_scalar.py).
 """
 
 from __future__ import annotations
@@ -18,12 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .linalg import (
-    inverse_symmetric_3x3,
-    inverse_symmetric_3x3_one,
-    quadratic_form_3,
-    symmetrize,
-)
+from . import scalar
+from .linalg import inverse_symmetric_3x3, symmetrize
 from .measurement import Measurement
 from .models import STATE_DIM, Array
 
@@ -75,28 +72,11 @@ def predict_relative(
 def _predict_relative_one(
     x: Array, p: Array, dt_s: float, w: float, displacement_enu_m: Array
 ) -> tuple[Array, Array]:
-    """:func:`predict_relative` for one track: F P F^T with two 6x6 products, Q as a literal."""
-    v0, v1, v2, r0, r1, r2 = x.tolist()
+    """:func:`predict_relative` for one track, in floats (:func:`.scalar.predict_paper`)."""
     d0, d1, d2 = displacement_enu_m.tolist()
-    x_pred = np.array(
-        [v0, v1, v2, (r0 + dt_s * v0) - d0, (r1 + dt_s * v1) - d1, (r2 + dt_s * v2) - d2]
-    )
-    f = _EYE6.copy()
-    f[3, 0] = f[4, 1] = f[5, 2] = dt_s
-    half_dt2 = 0.5 * dt_s**2
-    qa, qb, qc = w * (dt_s * dt_s), w * (dt_s * half_dt2), w * (half_dt2 * half_dt2)
-    q = np.array(
-        [
-            [qa, 0.0, 0.0, qb, 0.0, 0.0],
-            [0.0, qa, 0.0, 0.0, qb, 0.0],
-            [0.0, 0.0, qa, 0.0, 0.0, qb],
-            [qb, 0.0, 0.0, qc, 0.0, 0.0],
-            [0.0, qb, 0.0, 0.0, qc, 0.0],
-            [0.0, 0.0, qb, 0.0, 0.0, qc],
-        ]
-    )
-    p_pred = f.dot(p).dot(f.T) + q
-    return x_pred, 0.5 * (p_pred + p_pred.T)
+    xs, ps = scalar.floats(x, p, None)
+    out = scalar.arrays(*scalar.predict_paper(xs, ps, dt_s, w, (d0, d1, d2)))
+    return out.x_array, out.p_array
 
 
 class Update(NamedTuple):
@@ -141,27 +121,11 @@ def update(x_pred: Array, p_pred: Array, measurement: Measurement) -> Update:
 
 
 def _update_one(x_pred: Array, p_pred: Array, measurement: Measurement) -> Update:
-    """:func:`update` for one track: the same arithmetic, with plain floats for the 3-vectors
-    (the model's ``linearize_one``) and S^-1 (:func:`.linalg.inverse_symmetric_3x3_one`), the
-    6x6 products with ``ndarray.dot``."""
+    """:func:`update` for one track, in floats (:func:`.scalar.update`)."""
     z, r, model = measurement
-    z_pred, h_pos = model.linearize_one(x_pred)
-    ph_t = p_pred[:, 3:].dot(h_pos.T)  # P H^T (6, 3)
-    s = h_pos.dot(ph_t[3:]) + r
-    (a, b0, c0), (b1, d, e0), (c1, e1, f) = s.tolist()
-    b, c, e = 0.5 * (b0 + b1), 0.5 * (c0 + c1), 0.5 * (e0 + e1)  # symmetrize
-    inv = inverse_symmetric_3x3_one(a, b, c, d, e, f)
-    i00, i01, i02, i11, i12, i22 = inv
-    s_inv = np.array([[i00, i01, i02], [i01, i11, i12], [i02, i12, i22]])
     z0, z1, z2 = z.tolist()
-    nu0, nu1, nu2 = model.residual_one((z0, z1, z2), z_pred)
-    nis = quadratic_form_3(inv, nu0, nu1, nu2)
-    nu = np.array([nu0, nu1, nu2])
-    gain = ph_t.dot(s_inv)
-    x_post = x_pred + gain.dot(nu)
-    i_kh = _EYE6.copy()
-    i_kh[:, 3:] -= gain.dot(h_pos)
-    p_post = i_kh.dot(p_pred).dot(i_kh.T) + gain.dot(r).dot(gain.T)
-    p_post = 0.5 * (p_post + p_post.T)
-    s_sym = np.array([[a, b, c], [b, d, e], [c, e, f]])
-    return Update(x_post, p_post, nu, s_sym, np.asarray(nis))
+    xs, ps = scalar.floats(x_pred, p_pred, None)
+    x, p, nu, (a, b, c, d, e, f), nis = scalar.update(xs, ps, (z0, z1, z2), r, model)
+    s = np.array([[a, b, c], [b, d, e], [c, e, f]])
+    out = scalar.arrays(x, p)
+    return Update(out.x_array, out.p_array, np.array(nu), s, np.asarray(nis))

@@ -31,12 +31,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import maneuver
+from . import maneuver, scalar
 from .ekf import update
 from .estimator import FALSE, TRUE, Report
 from .imm_params import CV, OverModes
 from .linalg import (
-    det_symmetric_3x3_one,
     inverse_symmetric_3x3_one,
     log_det_spd,
     mahalanobis_sq,
@@ -136,11 +135,11 @@ class Imm(OverModes):
         x, p = moments(mu, mode_x, mode_p)
         window = maneuver.push(prior.window, nis)
         thresholds = self.params.base.thresholds
-        declared = maneuver.declared(window, thresholds)
+        statistic, ratio, declared = maneuver.evaluate(window, thresholds)
         report = Report(
             nis,
-            maneuver.statistic(window),
-            maneuver.threshold_ratio(window, thresholds),
+            statistic,
+            ratio,
             accepted,
             gated,
             np.asarray(mu[..., CV] < 0.5),
@@ -154,18 +153,27 @@ class Imm(OverModes):
     ) -> tuple[ImmState, Report, Array]:
         c = prior.mode_probabilities
         n_modes = c.shape[0]
-        x_upd = np.empty_like(prior.mode_x)
-        p_upd = np.empty_like(prior.mode_p)
-        nu = np.empty((n_modes, 3))
-        s = np.empty((n_modes, 3, 3))
-        mode_nis = np.empty(n_modes)
-        log_l = np.empty(n_modes)
+        # each mode's EKF update in floats (:func:`.scalar.update`), the arrays made once
+        z0, z1, z2 = measurement.z.tolist()
+        r, model = measurement.r, measurement.model
+        mode_xs = prior.mode_x.tolist()
+        mode_ps = prior.mode_p.reshape(n_modes, 36).tolist()
+        xs, ps, nus, ss, nises, log_ls = [], [], [], [], [], []
         for j in range(n_modes):
-            upd = update(prior.mode_x[j], prior.mode_p[j], measurement)
-            x_upd[j], p_upd[j] = upd.x, upd.p
-            nu[j], s[j] = upd.innovation, upd.innovation_cov
-            mode_nis[j] = float(upd.nis)
-            log_l[j] = -0.5 * (mode_nis[j] + math.log(det_symmetric_3x3_one(upd.innovation_cov)))
+            xj, pj, nuj, (a, b, cc, d, e, f), nis_j = scalar.update(
+                tuple(mode_xs[j]), tuple(mode_ps[j]), (z0, z1, z2), r, model
+            )
+            det = a * (d * f - e * e) - b * (b * f - cc * e) + cc * (b * e - cc * d)
+            xs.append(xj)
+            ps.append(pj)
+            nus.append(nuj)
+            ss.append(((a, b, cc), (b, d, e), (cc, e, f)))
+            nises.append(nis_j)
+            log_ls.append(-0.5 * (nis_j + math.log(det)))
+        x_upd = np.array(xs)
+        p_upd = np.array(ps).reshape(n_modes, 6, 6)
+        nu, s = np.array(nus), np.array(ss)
+        mode_nis, log_l = np.array(nises), np.array(log_ls)
         nu_bar, s_bar = moments(c, nu, s)
         (a, b, cc), (_, d, e), (_, _, f) = s_bar.tolist()
         nis = quadratic_form_3(inverse_symmetric_3x3_one(a, b, cc, d, e, f), *nu_bar.tolist())

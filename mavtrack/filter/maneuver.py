@@ -16,8 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
+from . import chi_square
 from .models import MEAS_DIM, Array, BoolArray
 
 
@@ -30,8 +30,8 @@ def window_thresholds(window: int, confidence: float, dof_per_step: int = MEAS_D
         raise ValueError(f"window must be at least 1, got {window}")
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    dof = dof_per_step * np.arange(1, window + 1)
-    return np.asarray(chi2.ppf(confidence, dof), dtype=np.float64)
+    dof = [dof_per_step * n for n in range(1, window + 1)]
+    return np.array([chi_square.ppf(confidence, d) for d in dof], dtype=np.float64)
 
 
 class Window(NamedTuple):
@@ -56,12 +56,28 @@ def push_one(state: Window, nis: float, thresholds: Array) -> tuple[Window, floa
     """:func:`push`, :func:`statistic`, :func:`declared` and :func:`test_ratio` for one track,
     in Python scalars (numpy's per-call overhead on 0-d arrays would be most of a one-track
     step's time)."""
-    size = state.values.shape[-1]
-    values = [*state.values.tolist()[1:], nis]
+    old = state.values.tolist()
+    size = len(old)
+    values = [*old[1:], nis]
     filled = min(int(state.filled) + 1, size)
     total = sum(values)  # in order, as np.sum adds so few values
-    c = float(thresholds[max(filled, 1) - 1])
-    return Window(np.array(values), np.array(filled, dtype=np.int64)), total, total >= c, total / c
+    c = thresholds.item(max(filled, 1) - 1)
+    values_array = np.array(values)
+    values_array.setflags(write=False)  # a window is never written to: shared counts below
+    window = tuple.__new__(Window, (values_array, _count(filled)))  # Window(...), faster
+    return window, total, total >= c, total / c
+
+
+_COUNTS: list[NDArray[np.int64]] = []
+
+
+def _count(n: int) -> NDArray[np.int64]:
+    """A read-only 0-d count, made once per value."""
+    while len(_COUNTS) <= n:
+        a = np.array(len(_COUNTS), dtype=np.int64)
+        a.setflags(write=False)
+        _COUNTS.append(a)
+    return _COUNTS[n]
 
 
 def statistic(state: Window) -> Array:
@@ -73,6 +89,15 @@ def declared(state: Window, thresholds: Array) -> BoolArray:
     """True where ``d >= c`` for the degrees of freedom the window holds."""
     c = thresholds[np.maximum(state.filled, 1) - 1]
     return np.asarray((statistic(state) >= c) & (state.filled > 0))
+
+
+def evaluate(state: Window, thresholds: Array) -> tuple[Array, Array, BoolArray]:
+    """(:func:`statistic`, :func:`threshold_ratio`, :func:`declared`), the sum taken once."""
+    d = statistic(state)
+    c = thresholds[np.maximum(state.filled, 1) - 1]
+    real = state.filled > 0
+    ratio = np.asarray(np.where(real, d / c, 0.0), dtype=np.float64)
+    return d, ratio, np.asarray((d >= c) & real)
 
 
 def threshold_ratio(state: Window, thresholds: Array) -> Array:

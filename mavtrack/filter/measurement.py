@@ -38,6 +38,8 @@ _EYE3 = np.eye(3)
 _EYE3.setflags(write=False)
 
 Vec3 = tuple[float, float, float]
+Jac9 = tuple[float, float, float, float, float, float, float, float, float]
+_IDENTITY9: Jac9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 class MeasurementModel(Protocol):
@@ -56,6 +58,14 @@ class MeasurementModel(Protocol):
         ...
 
     def residual_one(self, z: Vec3, z_pred: Vec3) -> Vec3: ...
+
+    def linearize_floats(self, rx: float, ry: float, rz: float) -> tuple[Vec3, Jac9]:
+        """:meth:`linearize_one` from the relative position, dh/dR's 9 entries row by row."""
+        ...
+
+    def innovation_floats(self, z: Vec3, rx: float, ry: float, rz: float) -> tuple[Vec3, Jac9]:
+        """(residual_one(z, h), dh/dR) at the relative position: one call for the update."""
+        ...
 
     def position(self, z: Array, r: Array) -> tuple[Array, Array]:
         """The relative position (m, tracker ENU) the measurement gives, and its covariance."""
@@ -90,6 +100,10 @@ class RangeBearingElevation:
     def linearize_one(self, x: Array) -> tuple[Vec3, Array]:
         """h (35)-(37) and H (40) as :func:`mavtrack.filter.models.sensor_model`, in floats."""
         rx, ry, rz = x[3:].tolist()
+        z_pred, h = self.linearize_floats(rx, ry, rz)
+        return z_pred, np.array(h).reshape(3, 3)
+
+    def linearize_floats(self, rx: float, ry: float, rz: float) -> tuple[Vec3, Jac9]:
         rotation = self.rotation
         if rotation is None:
             sx, sy, sz = rx, ry, rz
@@ -105,14 +119,30 @@ class RangeBearingElevation:
         hxy2 = hxy * hxy
         r2 = hxy2 + sz * sz
         rr = math.sqrt(r2)
-        jac = np.array(
-            [
-                [sx / rr, sy / rr, sz / rr],
-                [sy / hxy2, -sx / hxy2, 0.0],
-                [-sx * sz / (r2 * hxy), -sy * sz / (r2 * hxy), hxy / r2],
-            ]
+        j00, j01, j02 = sx / rr, sy / rr, sz / rr
+        j10, j11 = sy / hxy2, -sx / hxy2
+        j20, j21, j22 = -sx * sz / (r2 * hxy), -sy * sz / (r2 * hxy), hxy / r2
+        if rotation is None:
+            return z_pred, (j00, j01, j02, j10, j11, 0.0, j20, j21, j22)
+        return z_pred, (  # H_s C
+            j00 * c00 + j01 * c10 + j02 * c20,
+            j00 * c01 + j01 * c11 + j02 * c21,
+            j00 * c02 + j01 * c12 + j02 * c22,
+            j10 * c00 + j11 * c10,
+            j10 * c01 + j11 * c11,
+            j10 * c02 + j11 * c12,
+            j20 * c00 + j21 * c10 + j22 * c20,
+            j20 * c01 + j21 * c11 + j22 * c21,
+            j20 * c02 + j21 * c12 + j22 * c22,
         )
-        return z_pred, (jac if rotation is None else jac.dot(rotation))
+
+    def innovation_floats(self, z: Vec3, rx: float, ry: float, rz: float) -> tuple[Vec3, Jac9]:
+        z_pred, h = self.linearize_floats(rx, ry, rz)
+        return (
+            z[0] - z_pred[0],
+            math.pi - (math.pi - (z[1] - z_pred[1])) % _TWO_PI,
+            z[2] - z_pred[2],
+        ), h
 
     def residual_one(self, z: Vec3, z_pred: Vec3) -> Vec3:
         """nu (50), the bearing wrapped into (-pi, pi]."""
@@ -161,6 +191,12 @@ class RelativePosition:
     def linearize_one(self, x: Array) -> tuple[Vec3, Array]:
         rx, ry, rz = x[3:].tolist()
         return (rx, ry, rz), _EYE3
+
+    def linearize_floats(self, rx: float, ry: float, rz: float) -> tuple[Vec3, Jac9]:
+        return (rx, ry, rz), _IDENTITY9
+
+    def innovation_floats(self, z: Vec3, rx: float, ry: float, rz: float) -> tuple[Vec3, Jac9]:
+        return (z[0] - rx, z[1] - ry, z[2] - rz), _IDENTITY9
 
     def residual_one(self, z: Vec3, z_pred: Vec3) -> Vec3:
         return (z[0] - z_pred[0], z[1] - z_pred[1], z[2] - z_pred[2])

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy.stats import chi2
 
+from . import chi_square
 from .maneuver import window_thresholds
 from .models import MEAS_DIM, Array
 
@@ -49,4 +49,4 @@ class FilterParams:
         if self.init_speed_sigma_mps <= 0:
             raise ValueError(f"init_speed_sigma_mps must be > 0, got {self.init_speed_sigma_mps}")
         object.__setattr__(self, "thresholds", window_thresholds(self.window, self.confidence))
-        object.__setattr__(self, "gate_nis", float(chi2.ppf(self.gate_confidence, MEAS_DIM)))
+        object.__setattr__(self, "gate_nis", chi_square.ppf(self.gate_confidence, MEAS_DIM))

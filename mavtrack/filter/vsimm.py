@@ -198,7 +198,7 @@ class Vsimm(OverModes):
         if _any(off):
             reset = self.straight.start(group.x, group.p)
             straight = _where_state(off, reset, straight)
-        now_active = np.asarray((active & ~off) | on)
+        now_active = _flag(np.asarray((active & ~off) | on))  # one track: TRUE or FALSE
         x = _where(now_active, group.x, straight.x)
         p = _where(now_active, group.p, straight.p)
         report = report._replace(
@@ -292,6 +292,8 @@ def _none(mask: BoolArray) -> bool:
 
 
 def _flag(mask: BoolArray) -> BoolArray:
+    if mask is TRUE or mask is FALSE:
+        return mask
     if np.ndim(mask):
         return mask
     return TRUE if bool(mask) else FALSE
@@ -302,6 +304,10 @@ A = TypeVar("A", bound="np.ndarray[Any, Any]")
 
 def _where(mask: BoolArray, a: A, b: A) -> A:
     """a where mask, else b; mask of the leading shape (one track: a Python choice)."""
+    if mask is TRUE:  # the shared one-track flags, recognized without numpy
+        return a
+    if mask is FALSE:
+        return b
     if not np.ndim(mask):
         return a if bool(mask) else b
     m = mask.reshape(mask.shape + (1,) * (np.ndim(a) - mask.ndim))

@@ -7,6 +7,7 @@ from mavtrack.filter import FilterParams, PaperFilter, range_bearing_elevation
 from mavtrack.filter.maneuver import (
     declared,
     empty_window,
+    evaluate,
     push,
     push_one,
     statistic,
@@ -52,7 +53,10 @@ def test_one_track_window_is_the_stacks() -> None:
         assert int(w1.filled) == int(ws.filled[0])
         assert total == float(statistic(ws)[0]) and flag == bool(declared(ws, c)[0])
         assert ratio == float(threshold_ratio(ws, c)[0])
+        d, r, m = evaluate(ws, c)  # the three at once, as the stacked estimators take them
+        assert (d, r, m) == (statistic(ws), threshold_ratio(ws, c), declared(ws, c))
     assert float(threshold_ratio(empty_window(5), c)) == 0.0
+    assert evaluate(empty_window(5), c) == (0.0, 0.0, False)
 
 
 @pytest.mark.parametrize("stacked", [False, True])
