@@ -21,13 +21,12 @@ from .config import TrackerConfig
 from .mavlink import (
     TARGET_MEASUREMENT,
     TRACK_ESTIMATE,
-    Codec,
-    Frame,
     Message,
     TlogDefect,
     TlogReader,
 )
 from .mavlink.endpoints import parse_udp_endpoint
+from .mavlink.fastpath import wire_fields
 from .service.links import open_option_link
 from .service.pipeline import TrackerPipeline
 
@@ -171,28 +170,32 @@ def replay(
     check_tlog_file(path)
     pipeline = TrackerPipeline(cfg)
     own = (cfg.service.system_id, cfg.service.component_id)
-    wire = Codec(*own)  # estimates as they would go on the wire (float32 fields)
     result = ReplayResult()
     reader = TlogReader(path)
-    for record in reader:
+    by_type, handle = result.by_type, pipeline.handle
+    records = 0
+    # a frame's message is unpacked only if the pipeline reads it: what it ignores (by type)
+    # is counted from the header alone
+    for stamp_usec, frame in reader.frames():
         if on_record is not None:
-            on_record(result.records, reader.bytes_read, reader.size)
-        result.records += 1
-        frame = Frame(record.message, record.raw)
-        result.by_type[frame.name] += 1
-        if (frame.system_id, frame.component_id) == own:
+            on_record(records, reader.bytes_read, reader.size)
+        records += 1
+        by_type[frame.name] += 1
+        if frame.system_id == own[0] and frame.component_id == own[1]:
             result.skipped_own += 1
             if frame.name == TRACK_ESTIMATE:
-                result.recorded_estimates.append(estimate_fields(frame.message))
+                result.recorded_estimates.append(frame.fields())
             continue
         # the recording's own receive times stand for the live service's clock (a new ownship
         # timeline waits confirm_s of it); no addresses: a recording has none to bind. Only
         # the messages are kept: a replay has no log to write the decision's events to
-        for message in pipeline.handle(frame, None, record.timestamp_usec * 1e-6).messages:
+        for message in handle(frame, None, stamp_usec * 1e-6).messages:
             if message.get_type() == TRACK_ESTIMATE:
-                (sent,) = wire.decode(wire.encode(message)).frames
-                result.estimates.append(estimate_fields(sent.message))
-                result.estimate_record_usec.append(record.timestamp_usec)
+                # its fields as the wire gives them back (float32): its payload packed and
+                # unpacked, the same as estimate_fields(wire.decode(wire.encode(message)))
+                result.estimates.append(wire_fields(message))
+                result.estimate_record_usec.append(stamp_usec)
+    result.records = records
     check_was_tlog(path, reader)
     result.defect = reader.defect
     result.rejected_records = reader.rejected.nonzero()
@@ -221,16 +224,15 @@ async def resend(
     async with await open_option_link("--to", to, sends_first=True) as link:
         start_wall = loop.time()
         first_usec: int | None = None
-        for record in reader:
-            frame = Frame(record.message, record.raw)
+        for stamp_usec, frame in reader.frames():
             if skip_source is not None and (frame.system_id, frame.component_id) == skip_source:
                 continue
             if first_usec is None:
-                first_usec = record.timestamp_usec
-            due = start_wall + (record.timestamp_usec - first_usec) * 1e-6 / speed
+                first_usec = stamp_usec
+            due = start_wall + (stamp_usec - first_usec) * 1e-6 / speed
             delay = due - loop.time()
             if delay > 0:
                 await asyncio.sleep(delay)
-            sent += int(link.send(record.raw))
+            sent += int(link.send(frame.raw))
     check_was_tlog(path, reader)
     return sent

@@ -1,8 +1,10 @@
 """Sans-IO MAVLink 2 codec: one UDP datagram in, typed frames and named rejection counts out.
 
 No sockets and no clock: the caller hands in bytes and sends the bytes it gets back.
-pymavlink's parser is used in robust mode, and everything it can raise is caught here, at the
-edge, so garbage becomes a counted rejection rather than an exception.
+Incoming datagrams are framed as pymavlink's parser frames them in robust mode and checked by
+:mod:`.fastpath` (pymavlink's parser itself is kept as :meth:`Codec.decode_reference`, the
+reference the fast path is tested equal to), so garbage becomes a counted rejection rather
+than an exception.
 """
 
 from __future__ import annotations
@@ -13,6 +15,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 
+from mavtrack.mavlink import fastpath
+from mavtrack.mavlink.fastpack import pack_message
+from mavtrack.mavlink.fastpath import MAGIC_BYTE, MessageSpec
+from mavtrack.mavlink.fastpath import MAVLINK1_MAGIC as MAVLINK1_MAGIC
+from mavtrack.mavlink.fastpath import MAVLINK2_MAGIC as MAVLINK2_MAGIC
 from mavtrack.mavlink.generated import mavtrack as dialect
 from mavtrack.mavlink.signing import (
     IFLAG_SIGNED,
@@ -27,8 +34,6 @@ from mavtrack.mavlink.signing import (
 # The generated module is not type-checked, so this is ``Any`` by necessity.
 Message = Any
 
-MAVLINK2_MAGIC: Final = 0xFD  # first byte of every MAVLink 2 frame
-MAVLINK1_MAGIC: Final = 0xFE
 # MAVLink 2: magic, len, incompat_flags, compat_flags, seq, sysid, compid, msgid[3]; crc[2].
 _V2_OVERHEAD: Final = 10 + 2
 # MAVLink 1: magic, len, seq, sysid, compid, msgid; crc[2].
@@ -49,32 +54,101 @@ def packet_length(head: bytes) -> int | None:
     return None
 
 
-@dataclass(frozen=True, slots=True)
 class Frame:
-    """One decoded MAVLink frame: the message and the exact bytes it arrived as."""
+    """One decoded MAVLink frame: the message and the exact bytes it arrived as; immutable.
 
-    message: Message
+    The header's fields (``name``, ``msg_id``, ``system_id``, ``component_id``, ``sequence``)
+    are plain attributes. A frame the codec decoded was checked whole (framing, CRC, signing)
+    but its payload is unpacked the first time ``message`` is read (:mod:`.fastpath`): a
+    frame that is only counted by its type never is.
+    """
+
+    __slots__ = ("_head", "_message", "raw")
     raw: bytes
+    _head: tuple[str, int, int, int, int]  # name, msg id, system id, component id, sequence
+    _message: Message | MessageSpec  # the spec until the message is unpacked
+
+    def __init__(self, message: Message, raw: bytes) -> None:
+        m = message
+        head = (str(m.get_type()), int(m.get_msgId()), int(m.get_srcSystem()),
+                int(m.get_srcComponent()), int(m.get_seq()))  # fmt: skip
+        _set(self, "raw", raw)
+        _set(self, "_head", head)
+        _set(self, "_message", message)
+
+    @classmethod
+    def checked(cls, raw: bytes, spec: MessageSpec) -> Frame:
+        """The frame of ``raw``, one whole frame that :func:`fastpath.check` passed with
+        ``spec``; its message is unpacked when first read."""
+        frame = _new_frame(cls)
+        _set(frame, "raw", raw)
+        if raw[0] == MAVLINK2_MAGIC:
+            head = (spec.name, raw[7] | raw[8] << 8 | raw[9] << 16, raw[5], raw[6], raw[4])
+        else:
+            head = (spec.name, raw[5], raw[3], raw[4], raw[2])
+        _set(frame, "_head", head)
+        _set(frame, "_message", spec)
+        return frame
+
+    @property
+    def message(self) -> Message:
+        m = self._message
+        if type(m) is MessageSpec:
+            m = fastpath.unpack(m, self.raw)
+            _set(self, "_message", m)
+        return m
+
+    def fields(self) -> dict[str, Any]:
+        """The message's fields by name, as its ``to_dict()`` without ``mavpackettype``
+        (arrays as lists, strings as str); from the payload when not yet unpacked."""
+        if type(self._message) is MessageSpec:
+            return fastpath.fields(self._message, self.raw)
+        d: dict[str, Any] = self.message.to_dict()
+        d.pop("mavpackettype", None)
+        return d
 
     @property
     def name(self) -> str:
-        return str(self.message.get_type())
+        return self._head[0]
 
     @property
     def msg_id(self) -> int:
-        return int(self.message.get_msgId())
+        return self._head[1]
 
     @property
     def system_id(self) -> int:
-        return int(self.message.get_srcSystem())
+        return self._head[2]
 
     @property
     def component_id(self) -> int:
-        return int(self.message.get_srcComponent())
+        return self._head[3]
 
     @property
     def sequence(self) -> int:
-        return int(self.message.get_seq())
+        return self._head[4]
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise dataclasses.FrozenInstanceError(f"cannot delete field {name!r}")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Frame):
+            return NotImplemented
+        return self.raw == other.raw and bool(self.message == other.message)
+
+    __hash__ = None  # type: ignore[assignment]  # as the message: mutable, compared by value
+
+    def __repr__(self) -> str:
+        return f"Frame(message={self.message!r}, raw={self.raw!r})"
+
+    def __reduce__(self) -> tuple[type[Frame], tuple[Message, bytes]]:
+        return (Frame, (self.message, self.raw))  # copy and pickle: unpacked, immutable
+
+
+_set = object.__setattr__
+_new_frame = object.__new__
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,12 +222,11 @@ class Codec:
                 raise ValueError(f"{label} must be in 0..255, got {value}")
         self.system_id: Final = system_id
         self.component_id: Final = component_id
-        # file=None: we never call send(); encode() returns the bytes instead. Two instances:
-        # _tx packs (and signs), _mav parses and never holds the key, so that pymavlink's own
-        # signature check (which advances a stream's timestamp before it checks the
-        # signature) never runs; SignatureVerifier checks incoming frames instead.
+        # file=None: we never call send(); encode() returns the bytes instead. _tx packs (and
+        # signs); incoming frames are parsed without the key (decode_reference: a parser that
+        # never holds it), so that pymavlink's own signature check (which advances a stream's
+        # timestamp before it checks the signature) never runs; SignatureVerifier checks them.
         self._tx = dialect.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self._mav = self._new_parser()  # decode() only; a datagram's frames: a parser each
         self._verifier: SignatureVerifier | None = None
         self._clock = clock_usec
         if signing_key is not None:
@@ -163,7 +236,7 @@ class Codec:
             self._tx.signing.link_id = link_id
             self._tx.signing.sign_outgoing = True
             self._verifier = SignatureVerifier(signing_key)
-        self._rejected_total = RejectCounts()
+        self._totals = dict.fromkeys(_REJECT_FIELDS, 0)  # rejections over every decode()
         self._frames_total = 0
 
     @property
@@ -191,7 +264,7 @@ class Codec:
     @property
     def rejected_total(self) -> RejectCounts:
         """Rejections summed over every decode() of this codec."""
-        return self._rejected_total
+        return RejectCounts(**self._totals)
 
     @property
     def frames_total(self) -> int:
@@ -212,7 +285,7 @@ class Codec:
             sig = self._tx.signing
             sig.timestamp = max(sig.timestamp, signing_timestamp(now_unix_usec))
         try:
-            raw = bytes(message.pack(self._tx))
+            raw = pack_message(message, self._tx)  # pymavlink's pack, or its equal
         except (struct.error, OverflowError, TypeError) as exc:
             raise ValueError(f"cannot pack {message.get_type()}: {exc}") from exc
         self._tx.seq = (self._tx.seq + 1) % 256
@@ -223,13 +296,87 @@ class Codec:
 
         With a signing key, a frame must carry a genuine signature newer than its stream's last
         (and, with ``now_unix_usec``, a new stream must not be over a minute old).
+
+        pymavlink's parser (:meth:`decode_reference`) reads a datagram byte by byte in Python;
+        this walks it with a C search for the magic bytes and checks each frame from its
+        header and CRC (:mod:`.fastpath`), unpacking a message only when it is read. Both
+        give the same frames and the same counts (``tests/mavlink/test_fastpath.py``).
         """
-        if now_unix_usec is None and self._clock is not None and self._verifier is not None:
+        verifier = self._verifier
+        if now_unix_usec is None and self._clock is not None and verifier is not None:
             now_unix_usec = self._clock()  # only the signature check reads the time
         now = signing_timestamp(now_unix_usec) if now_unix_usec is not None else None
-        single = self._decode_single(datagram, now)
-        if single is not None:
-            return single
+        raw = datagram if type(datagram) is bytes else bytes(datagram)
+        if packet_length(raw) == len(raw):  # the common case: exactly one frame
+            got = fastpath.check(raw)
+            if verifier is not None and not isinstance(got, str):
+                got = verifier.check(raw, now) or got
+            if isinstance(got, str):
+                self._totals[got] += 1
+                return DecodeResult((), ONE_REJECTED[got])
+            self._frames_total += 1
+            return DecodeResult((Frame.checked(raw, got),), NO_REJECTS)
+        return self._decode_frames(raw, now)
+
+    def decode_frame(self, packet: bytes) -> Frame | DecodeResult:
+        """:meth:`decode` of a packet that should be one frame (a tlog record's): in the
+        common case, one good frame and no signing key, the frame itself (counted), without
+        a result around it; else what :meth:`decode` gives."""
+        if self._verifier is None and packet_length(packet) == len(packet):
+            got = fastpath.check(packet)
+            if isinstance(got, str):
+                self._totals[got] += 1
+                return DecodeResult((), ONE_REJECTED[got])
+            self._frames_total += 1
+            return Frame.checked(packet, got)
+        return self.decode(packet)
+
+    def _decode_frames(self, raw: bytes, now: int | None) -> DecodeResult:
+        """Any datagram, framed as pymavlink's robust parser frames a stream: bytes up to the
+        next magic byte are junk, a frame takes the length its header says (consumed whole
+        even if it then fails), a frame start whose frame does not fit ends the datagram."""
+        verifier = self._verifier
+        frames: list[Frame] = []
+        counts = dict.fromkeys(_REJECT_FIELDS, 0)
+        n, i = len(raw), 0
+        while i < n:
+            first = raw[i]
+            if first != MAVLINK2_MAGIC and first != MAVLINK1_MAGIC:
+                found = MAGIC_BYTE.search(raw, i + 1)
+                following = n if found is None else found.start()
+                counts["junk_bytes"] += following - i
+                i = following
+                continue
+            length = packet_length(raw[i : i + 3])
+            if length is None or i + length > n:
+                counts["truncated"] += 1
+                break
+            packet = raw[i : i + length]
+            i += length
+            got = fastpath.check(packet)
+            if verifier is not None and not isinstance(got, str):
+                got = verifier.check(packet, now) or got
+            if isinstance(got, str):
+                counts[got] += 1
+            else:
+                frames.append(Frame.checked(packet, got))
+        return self._counted(frames, counts)
+
+    def _counted(self, frames: list[Frame], counts: dict[str, int]) -> DecodeResult:
+        totals = self._totals
+        for reason, n in counts.items():
+            if n:
+                totals[reason] += n
+        self._frames_total += len(frames)
+        return DecodeResult(tuple(frames), RejectCounts(**counts))
+
+    def decode_reference(self, datagram: bytes, now_unix_usec: int | None = None) -> DecodeResult:
+        """:meth:`decode` done by pymavlink's own parser (robust mode, a new parser per
+        datagram, every frame unpacked): the reference the fast path is tested equal to.
+        Counts into the same totals; slow (a Python loop per byte)."""
+        if now_unix_usec is None and self._clock is not None and self._verifier is not None:
+            now_unix_usec = self._clock()
+        now = signing_timestamp(now_unix_usec) if now_unix_usec is not None else None
         mav = self._new_parser()  # a datagram is a message boundary: nothing carried over
         frames: list[Frame] = []
         counts = dict.fromkeys(_REJECT_FIELDS, 0)
@@ -255,34 +402,7 @@ class Codec:
                 counts[reason] += 1
         if mav.buf_len() > 0:  # a frame start whose bytes ran out
             counts["truncated"] += 1
-        rejected = RejectCounts(**counts)
-        self._rejected_total = self._rejected_total + rejected
-        self._frames_total += len(frames)
-        return DecodeResult(tuple(frames), rejected)
-
-    def _decode_single(self, datagram: bytes, now: int | None) -> DecodeResult | None:
-        """The common case, fast: a datagram that is exactly one good frame.
-
-        Decoded directly (CRC checked, payload unpacked) without the byte-by-byte stream
-        parser; anything else (several frames, junk, a bad CRC, an unknown id) returns None
-        and goes the general way, which classifies it.
-        """
-        if packet_length(datagram) != len(datagram):  # not exactly one frame (or not MAVLink)
-            return None
-        try:
-            m = self._mav.decode(bytearray(datagram))
-        except Exception:  # bad CRC, unknown id, ...: let the general path name it
-            return None
-        if _classify(m) is not None:
-            return None
-        if self._verifier is not None:
-            reason = self._verifier.check(datagram, now)
-            if reason is not None:  # counted here: the general path would find the same
-                rejected = RejectCounts(**{reason: 1})
-                self._rejected_total = self._rejected_total + rejected
-                return DecodeResult((), rejected)
-        self._frames_total += 1
-        return DecodeResult((Frame(m, bytes(datagram)),), _NO_REJECTS)
+        return self._counted(frames, counts)
 
     def _new_parser(self) -> Any:
         """An empty parser in robust mode. pymavlink's parser is a byte stream and a UDP
@@ -296,7 +416,9 @@ class Codec:
 
 
 _REJECT_FIELDS: Final = tuple(f.name for f in dataclasses.fields(RejectCounts))
-_NO_REJECTS: Final = RejectCounts()
+NO_REJECTS: Final = RejectCounts()  # a clean datagram's: the same object every time
+# a datagram's rejections when it is one frame rejected for one reason: the same object each time
+ONE_REJECTED: Final = {name: RejectCounts(**{name: 1}) for name in _REJECT_FIELDS}
 
 
 def _classify(message: Message) -> str | None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 from typing import Final
 
 from mavtrack.mavlink.codec import MAVLINK1_MAGIC, MAVLINK2_MAGIC, packet_length
+from mavtrack.mavlink.fastpath import MAGIC_BYTE
 
 _MAGICS: Final = (MAVLINK2_MAGIC, MAVLINK1_MAGIC)
 
@@ -48,9 +49,8 @@ class StreamFramer:
         start = 0
         while start < len(buf):
             if buf[start] not in _MAGICS:  # junk up to the next magic byte, as pymavlink
-                end = start + 1
-                while end < len(buf) and buf[end] not in _MAGICS:
-                    end += 1
+                found = MAGIC_BYTE.search(buf, start + 1)  # in C, not a byte at a time
+                end = len(buf) if found is None else found.start()
                 out.append(bytes(buf[start:end]))
                 start = end
                 continue

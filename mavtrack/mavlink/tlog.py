@@ -13,6 +13,8 @@ by a crash still yields everything before the cut).
 
 from __future__ import annotations
 
+import dataclasses
+import operator
 import os
 import re
 import struct
@@ -25,14 +27,23 @@ from typing import BinaryIO, Final, Literal
 from mavtrack.mavlink.codec import (
     MAVLINK1_MAGIC,
     MAVLINK2_MAGIC,
+    NO_REJECTS,
+    ONE_REJECTED,
     Codec,
     DecodeResult,
+    Frame,
     Message,
     RejectCounts,
     packet_length,
 )
 
 TIMESTAMP: Final = struct.Struct(">Q")
+_V2_OVERHEAD: Final = 12  # header and checksum of a MAVLink 2 packet (codec.packet_length)
+_V1_OVERHEAD: Final = 8
+_SIGNATURE_LEN: Final = 13
+_REJECT_FIELDS: Final = tuple(f.name for f in dataclasses.fields(RejectCounts))
+_ONE_UNKNOWN: Final = ONE_REJECTED["unknown_message_id"]  # the codec's, the same object
+_reject_values: Final = operator.attrgetter(*_REJECT_FIELDS)
 _UINT64_MAX: Final = 2**64 - 1
 
 
@@ -85,8 +96,16 @@ class TlogWriter:
 @dataclass(frozen=True, slots=True)
 class TlogRecord:
     timestamp_usec: int
-    raw: bytes  # the packet exactly as logged
-    message: Message
+    frame: Frame  # its message is unpacked when first read
+
+    @property
+    def raw(self) -> bytes:
+        """The packet exactly as logged."""
+        return self.frame.raw
+
+    @property
+    def message(self) -> Message:
+        return self.frame.message
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,7 +154,7 @@ class TlogReader:
         self._codec = codec if codec is not None else Codec(system_id=0, component_id=0)
         self._probe = Codec(system_id=0, component_id=0)  # checks resync candidates only
         self.defect: TlogDefect | None = None
-        self.rejected = RejectCounts()
+        self._rejected = dict.fromkeys(_REJECT_FIELDS, 0)
         self.unknown_ids: Counter[int] = Counter()
         self.records_by_version: Counter[int] = Counter()
         self.resyncs = 0
@@ -143,13 +162,19 @@ class TlogReader:
         self.bytes_read = 0
 
     def __iter__(self) -> Iterator[TlogRecord]:
+        for stamp, frame in self.frames():
+            yield TlogRecord(stamp, frame)
+
+    def frames(self) -> Iterator[tuple[int, Frame]]:
+        """The records as (timestamp in microseconds, frame): the same as iterating, without a
+        record object each."""
         self.bytes_read = 0
         yield from self._records()
         self.bytes_read = self.size
 
-    def _records(self) -> Iterator[TlogRecord]:
+    def _records(self) -> Iterator[tuple[int, Frame]]:
         self.defect = None
-        self.rejected = RejectCounts()
+        self._rejected = dict.fromkeys(_REJECT_FIELDS, 0)
         self.unknown_ids = Counter()
         self.records_by_version = Counter()
         self.resyncs = 0
@@ -158,16 +183,46 @@ class TlogReader:
         size = self.size = len(data)
         offset = 0
         last_usec: int | None = None
+        decode_frame, stamp_of = self._codec.decode_frame, TIMESTAMP.unpack_from
+        versions = self.records_by_version
         while offset < size:
-            end = _record_end(data, offset)
+            packet = offset + TIMESTAMP.size
+            magic = data[packet] if packet + 2 < size else None
+            if magic == MAVLINK2_MAGIC:  # the common cases inline: _record_end
+                signature = _SIGNATURE_LEN if data[packet + 2] & 1 else 0
+                end: int | None = packet + _V2_OVERHEAD + data[packet + 1] + signature
+            elif magic == MAVLINK1_MAGIC:
+                end = packet + _V1_OVERHEAD + data[packet + 1]
+            else:
+                end = _record_end(data, offset)
             if end is not None and end <= size:
-                stamp = TIMESTAMP.unpack_from(data, offset)[0]
-                result = self._codec.decode(data[offset + TIMESTAMP.size : end])
+                stamp = stamp_of(data, offset)[0]
+                got = decode_frame(data[packet:end])
+                if type(got) is Frame:  # one good frame: the common case
+                    versions[1 if magic == MAVLINK1_MAGIC else 2] += 1
+                    last_usec = stamp
+                    offset = self.bytes_read = end
+                    yield stamp, got
+                    continue
+                assert isinstance(got, DecodeResult)
+                result = got
+                if result.rejected is _ONE_UNKNOWN and (  # a foreign log's other records
+                    _plausible(stamp, last_usec)
+                    if last_usec is not None
+                    else _at_boundary(data, end)
+                ):  # as _unknown_id_record and _count below, inline
+                    versions[1 if magic == MAVLINK1_MAGIC else 2] += 1
+                    self._rejected["unknown_message_id"] += 1
+                    self.unknown_ids[_message_id(data, packet)] += 1
+                    last_usec = stamp
+                    offset = end
+                    continue
                 if result.frames:
                     self._count(data, offset, result.rejected)
                     last_usec = stamp
                     offset = self.bytes_read = end
-                    yield from (TlogRecord(stamp, f.raw, f.message) for f in result.frames)
+                    for frame in result.frames:
+                        yield stamp, frame
                     continue
                 if (
                     _unknown_id_record(data, end, stamp, last_usec, result)
@@ -196,16 +251,23 @@ class TlogReader:
             self.resyncs += 1
             offset = following
 
+    @property
+    def rejected(self) -> RejectCounts:
+        """What the records read so far threw away, by reason (``junk_bytes`` in bytes)."""
+        return RejectCounts(**self._rejected)
+
     def _count(self, data: bytes, offset: int, rejected: RejectCounts) -> None:
         packet = offset + TIMESTAMP.size
         self.records_by_version[1 if data[packet] == MAVLINK1_MAGIC else 2] += 1
-        if rejected.frames or rejected.junk_bytes:  # nothing rejected adds nothing: skip the sum
-            self.rejected = self.rejected + rejected
+        if rejected is not NO_REJECTS:
+            counts = self._rejected
+            for name, n in zip(_REJECT_FIELDS, _reject_values(rejected), strict=True):
+                counts[name] += n
         if rejected.unknown_message_id:
             self.unknown_ids[_message_id(data, packet)] += 1
 
     def _junk(self, n_bytes: int) -> None:
-        self.rejected = self.rejected + RejectCounts(junk_bytes=n_bytes)
+        self._rejected["junk_bytes"] += n_bytes
 
     def _next_record(self, data: bytes, start: int, last_usec: int | None) -> int | None:
         """Offset of the first verifiable record starting at or after ``start``, or None.

@@ -16,6 +16,8 @@ MAVTRACK_DIR = Path(mavtrack.__file__).parent
 def test_all_is_complete_and_importable() -> None:
     module = mavtrack.mavlink
     exported = set(module.__all__)
+    for name in exported:  # each is imported on first use (PEP 562): every one asked for first
+        assert hasattr(module, name), name
     # Submodules are attributes too; only the generated dialect module is exported on purpose.
     public = {
         n
