@@ -54,14 +54,34 @@ class OwnshipState:
 
 
 def hermite(f0: OwnshipFix, f1: OwnshipFix, time_s: float) -> OwnshipState:
-    """Cubic Hermite between two fixes: matches both positions and both velocities."""
+    """Cubic Hermite between two fixes: matches both positions and both velocities.
+
+    Per axis in plain floats, each operation in the order (and so with the rounding) of the
+    3-vector expressions ``h00 p0 + h10 h v0 + h01 p1 + h11 h v1`` and its derivative; one
+    point costs less so than numpy's per-call overhead (tests hold the two equal)."""
+    h = f1.time_s - f0.time_s
+    s = (time_s - f0.time_s) / h
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    # d/dt of the same polynomial
+    d00, d10 = (6 * s**2 - 6 * s) / h, 3 * s**2 - 4 * s + 1
+    d01, d11 = (-6 * s**2 + 6 * s) / h, 3 * s**2 - 2 * s
+    a, b = h10 * h, h11 * h
+    p0, p1 = f0.position_enu_m.tolist(), f1.position_enu_m.tolist()
+    v0, v1 = f0.velocity_enu_mps.tolist(), f1.velocity_enu_mps.tolist()
+    pos = [h00 * p0[k] + a * v0[k] + h01 * p1[k] + b * v1[k] for k in range(3)]
+    vel = [d00 * p0[k] + d10 * v0[k] + d01 * p1[k] + d11 * v1[k] for k in range(3)]
+    return OwnshipState(np.array(pos), np.array(vel))
+
+
+def hermite_reference(f0: OwnshipFix, f1: OwnshipFix, time_s: float) -> OwnshipState:
+    """:func:`hermite` as 3-vector numpy expressions: the reference its tests compare with."""
     h = f1.time_s - f0.time_s
     s = (time_s - f0.time_s) / h
     h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
     h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
     p0, p1, v0, v1 = f0.position_enu_m, f1.position_enu_m, f0.velocity_enu_mps, f1.velocity_enu_mps
     pos = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
-    # d/dt of the same polynomial
     d00, d10 = (6 * s**2 - 6 * s) / h, 3 * s**2 - 4 * s + 1
     d01, d11 = (-6 * s**2 + 6 * s) / h, 3 * s**2 - 2 * s
     vel = d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1
@@ -143,9 +163,10 @@ class OwnshipHistory:
             ahead = time_s - last.time_s
             if ahead > self.max_extrapolation_s:
                 return OwnshipRefusal.BEYOND_EXTRAPOLATION
-            return OwnshipState(
-                last.position_enu_m + ahead * last.velocity_enu_mps, last.velocity_enu_mps
-            )
+            v = last.velocity_enu_mps  # position + ahead * velocity, per axis as numpy's
+            p0, p1, p2 = last.position_enu_m.tolist()
+            v0, v1, v2 = v.tolist()
+            return OwnshipState(np.array([p0 + ahead * v0, p1 + ahead * v1, p2 + ahead * v2]), v)
         if time_s < times[0]:
             return OwnshipRefusal.BEFORE_HISTORY
         i = bisect.bisect_right(times, time_s)  # times[i-1] <= t < times[i]

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
 from mavtrack.config import TrackerConfig
 from mavtrack.frames import LocalFrame
-from mavtrack.mavlink import Message, dialect, track_estimate
-from mavtrack.mavlink.covariance import covariance_to_upper_triangle
+from mavtrack.mavlink import Message, dialect
 from mavtrack.mavlink.messages import MODE_PROBABILITY_LEN
 from mavtrack.track_status import TrackStatus
 from mavtrack.tracker import TrackOutput
@@ -61,38 +62,55 @@ def locate(
     simulated: bool = False,
 ) -> Estimate:
     """Place a track output on the Earth: observer + R, velocity in the target's own frame."""
-    lat, lon, alt = frame.to_geodetic(observer_enu_m + out.x[3:])
-    vel_local = frame.rotation_to_local(lat, lon) @ out.x[:3]
+    vx, vy, vz, rx, ry, rz = out.x.tolist()
+    oe, on, ou = observer_enu_m.tolist()
+    lat, lon, alt = frame.to_geodetic_point(oe + rx, on + ry, ou + rz)
+    vel_local = np.array(frame.to_local_vector(lat, lon, (vx, vy, vz)))
     return Estimate(target_id, time_usec, out, lat, lon, alt, vel_local, age_s, simulated)
 
 
 def course_rad(vel_enu: np.ndarray) -> float:
-    return float(math.atan2(vel_enu[0], vel_enu[1]) % (2.0 * math.pi))
+    return _course_rad(float(vel_enu[0]), float(vel_enu[1]))
+
+
+def _course_rad(east: float, north: float) -> float:
+    return math.atan2(east, north) % (2.0 * math.pi)
+
+
+# the 21 wire values of a 6x6 covariance from its 36 row-major values (upper triangle, by rows)
+_UPPER: Final = operator.itemgetter(*(6 * i + j for i in range(6) for j in range(i, 6)))
+_NAN_MODES: Final = (math.nan,) * MODE_PROBABILITY_LEN
 
 
 def estimate_message(e: Estimate) -> Message:
-    o, v = e.output, e.vel_local_enu_mps
-    return track_estimate(
-        time_usec=e.time_usec,
-        target_id=e.target_id,
-        lat=round(e.lat_deg * 1e7),
-        lon=round(e.lon_deg * 1e7),
-        alt_m=e.alt_m,
-        vel_east_mps=float(v[0]),
-        vel_north_mps=float(v[1]),
-        vel_up_mps=float(v[2]),
-        speed_mps=float(math.hypot(v[0], v[1])),
-        course_rad=course_rad(v),
-        covariance=covariance_to_upper_triangle(o.p),
-        maneuver=o.maneuver,
-        nis=o.nis,
-        window_statistic=o.statistic,
-        status=int(o.status),
-        update_count=o.update_count,
-        mode_probability=[
-            *o.mode_probabilities,
-            *[math.nan] * (MODE_PROBABILITY_LEN - len(o.mode_probabilities)),
-        ],
+    """MAVTRACK_TRACK_ESTIMATE of an estimate (the fields of :func:`track_estimate`, built from
+    plain floats; ``tests/service/test_estimates_fast.py`` holds it equal to that builder)."""
+    o = e.output
+    ve, vn, vu = e.vel_local_enu_mps.tolist()
+    p = np.asarray(o.p, dtype=np.float64)
+    if p.shape != (6, 6):
+        raise ValueError(f"covariance must be 6x6, got shape {p.shape}")
+    modes = o.mode_probabilities
+    if len(modes) > MODE_PROBABILITY_LEN:
+        raise ValueError(f"mode_probability needs {MODE_PROBABILITY_LEN} values, got {len(modes)}")
+    return dialect.MAVLink_mavtrack_track_estimate_message(
+        e.time_usec,
+        e.target_id,
+        round(e.lat_deg * 1e7),
+        round(e.lon_deg * 1e7),
+        e.alt_m,
+        ve,
+        vn,
+        vu,
+        math.hypot(ve, vn),
+        _course_rad(ve, vn),
+        list(_UPPER(p.ravel().tolist())),
+        int(o.maneuver),
+        o.nis,
+        o.statistic,
+        int(o.status),
+        o.update_count,
+        [*(float(v) for v in modes), *_NAN_MODES[len(modes) :]],
     )
 
 
@@ -118,16 +136,16 @@ def adsb_flags(e: Estimate) -> int:
 
 def adsb_message(e: Estimate, cfg: TrackerConfig) -> Message:
     """The estimate as ADS-B traffic, which QGroundControl and Mission Planner draw on a map."""
-    v = e.vel_local_enu_mps
+    ve, vn, vu = e.vel_local_enu_mps.tolist()
     return dialect.MAVLink_adsb_vehicle_message(
         ICAO_address=cfg.service.adsb_icao_base + e.target_id % OWN_ICAO_SPAN,
         lat=round(e.lat_deg * 1e7),
         lon=round(e.lon_deg * 1e7),
         altitude_type=dialect.ADSB_ALTITUDE_TYPE_GEOMETRIC,
         altitude=_clamp(round(e.alt_m * 1000.0), -(2**31), 2**31 - 1),
-        heading=round(math.degrees(course_rad(v)) * 100.0) % 36000,
-        hor_velocity=_clamp(round(math.hypot(v[0], v[1]) * 100.0), 0, 65535),
-        ver_velocity=_clamp(round(v[2] * 100.0), -32768, 32767),
+        heading=round(math.degrees(_course_rad(ve, vn)) * 100.0) % 36000,
+        hor_velocity=_clamp(round(math.hypot(ve, vn) * 100.0), 0, 65535),
+        ver_velocity=_clamp(round(vu * 100.0), -32768, 32767),
         callsign=f"TGT{e.target_id % 100000:05d}".encode(),
         emitter_type=dialect.ADSB_EMITTER_TYPE_UAV,
         tslc=_clamp(math.ceil(e.age_s), 0, 255),  # a GCS drops traffic older than ~15 s

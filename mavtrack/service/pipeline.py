@@ -66,6 +66,7 @@ from .standard_inputs import (
 from .track_table import InputKey, TrackKey, TrackTables
 
 OWNSHIP = "GLOBAL_POSITION_INT"
+_USED = frozenset((OWNSHIP, TARGET_MEASUREMENT, *STANDARD_INPUTS, *POINTING_INPUTS))
 
 
 @dataclass
@@ -112,6 +113,7 @@ class TrackerPipeline:
         # what happened to tracks and vehicles beyond the per-frame accounting
         self.lifecycle: Counter[str] = Counter()
         self.estimates_sent = 0
+        self._rotation_memo: tuple[LocalFrame, bytes, np.ndarray] | None = None
 
     # -- accounting ------------------------------------------------------------------------
 
@@ -163,7 +165,7 @@ class TrackerPipeline:
             src.rejected[refused] += 1
             return FrameDecision(rejection=refused)
         name = frame.name
-        ignored = self._ignored(key, name, frame.message)
+        ignored = self._ignored(key, name, frame)  # reads the message only if it must
         if ignored is not None:
             src.ignored[ignored] += 1
             return FrameDecision(ignored=ignored)
@@ -203,20 +205,21 @@ class TrackerPipeline:
             events=tuple(events),
         )
 
-    def _ignored(self, key: tuple[int, int], name: str, m: Message) -> str | None:
-        """What a frame is, when it is nothing the tracker uses (counted as ignored)."""
+    def _ignored(self, key: tuple[int, int], name: str, frame: Frame) -> str | None:
+        """What a frame is, when it is nothing the tracker uses (counted as ignored). Only
+        two types are judged by a field: the others' messages are never unpacked here."""
         if name in (OWNSHIP, ATTITUDE) and key[1] != self.cfg.ownship.component_id:
             # a gimbal's, a companion's: not the vehicle's own
             return "ownship_other_component" if name == OWNSHIP else "attitude_other_component"
         inputs = self.cfg.inputs
-        if name == DISTANCE_SENSOR and int(m.id) != inputs.gimbal_rangefinder_id:
+        if name == DISTANCE_SENSOR and int(frame.message.id) != inputs.gimbal_rangefinder_id:
             return "distance_sensor_not_on_gimbal"  # a fixed rangefinder: it ranges the ground
         if name == GIMBAL and (
             inputs.gimbal_component_id not in (None, key[1])
-            or inputs.gimbal_device_id not in (None, int(m.gimbal_device_id))
+            or inputs.gimbal_device_id not in (None, int(frame.message.gimbal_device_id))
         ):
             return "gimbal_not_configured"  # another gimbal than the one named
-        if name not in (OWNSHIP, TARGET_MEASUREMENT, *STANDARD_INPUTS, *POINTING_INPUTS):
+        if name not in _USED:
             return name
         return None
 
@@ -356,8 +359,7 @@ class TrackerPipeline:
         frame = self.frame
 
         def measure() -> Measurement:
-            obs_lat, obs_lon, _ = frame.to_geodetic(own.position_enu_m)
-            rotation = frame.rotation_to_local(obs_lat, obs_lon)
+            rotation = self._observer_rotation(frame, own.position_enu_m)
             z = np.array([m.range_m, m.bearing_rad, m.elevation_rad], dtype=np.float64)
             r = measurement_noise(m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
             return range_bearing_elevation(z, r, rotation)
@@ -367,6 +369,23 @@ class TrackerPipeline:
             key, v, m.target_id, time_s, m.time_usec, own.position_enu_m, measure, events,
             simulated=simulated,
         )  # fmt: skip
+
+    def _observer_rotation(self, frame: LocalFrame, observer_enu_m: np.ndarray) -> np.ndarray:
+        """C at the observer: the tracker's ENU into the observer's local ENU (the sensor's).
+
+        The last one is kept (read-only): a sensor's measurements of one instant (a scan, a
+        camera frame) share the observer's position, so its geodetic position and rotation are
+        worked out once; the key is the position's exact bits, so a hit returns what the same
+        computation would."""
+        key = observer_enu_m.tobytes()
+        memo = self._rotation_memo
+        if memo is not None and memo[0] is frame and memo[1] == key:
+            return memo[2]
+        obs_lat, obs_lon, _ = frame.to_geodetic(observer_enu_m)
+        rotation = frame.rotation_to_local(obs_lat, obs_lon)
+        rotation.setflags(write=False)
+        self._rotation_memo = (frame, key, rotation)
+        return rotation
 
     def _standard(
         self,

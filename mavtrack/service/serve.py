@@ -5,7 +5,9 @@ or serial, see :mod:`mavtrack.service.links`),
 runs the pipeline, sends every estimate (MAVTRACK_TRACK_ESTIMATE and ADSB_VEHICLE) on another,
 and says HEARTBEAT on both once a second as an onboard computer. What comes back on the output
 link (the station's HEARTBEATs) is read, counted by message type (``out_received``) and dropped,
-so that link's receive queue never fills. Tasks run in one TaskGroup;
+so that link's receive queue never fills. What is queued on the input link is processed as
+one batch (at most ``YIELD_EVERY`` frames) whose estimates go out together at its end: a lone
+measurement's at once. Tasks run in one TaskGroup;
 SIGINT and SIGTERM stop it cleanly: what is queued is processed, the tlog is closed on a record
 boundary, and the counters are printed. Every ``counters_interval_s`` the counters go out as a
 JSON line on stderr and as MAVTRACK_SERVICE_COUNTERS on both links; rejections and track events
@@ -91,6 +93,9 @@ class TrackerService:
         self._out_codec = Codec(cfg.service.system_id, cfg.service.component_id)
         self.out_packets = 0
         self.out_messages: Counter[str] = Counter()
+        # while a batch of received frames is processed (see _receive), what it sends waits
+        # here, in order, and goes out at the batch's end: see flush()
+        self._outbox: list[tuple[Link, bytes]] | None = None
 
     def encode(self, message: Message) -> bytes:
         raw = self.codec.encode(message)
@@ -122,7 +127,24 @@ class TrackerService:
             self.encode_errors[name] += 1
             self.log.log(f"encode:{name}", f"cannot send {name}: {exc}", self._clock_s())
             return
-        out.send(raw)
+        if self._outbox is not None:
+            self._outbox.append((out, raw))
+        else:
+            out.send(raw)
+
+    def hold_sends(self) -> None:
+        """From now until :meth:`flush`, estimates are encoded (and recorded) at once but sent
+        at the flush, in order. A send that wakes a process asleep on the other end of a
+        loopback costs tens of microseconds on a small VM, a send to one already awake a few:
+        sent together, a batch's estimates wake their reader once."""
+        if self._outbox is None:
+            self._outbox = []
+
+    def flush(self) -> None:
+        """Send what :meth:`hold_sends` held, in order, and send at once again from now."""
+        held, self._outbox = self._outbox, None
+        for link, raw in held or ():
+            link.send(raw)
 
     def decode(self, data: bytes) -> tuple[Frame, ...]:
         """One datagram's frames; what the codec refused is counted and logged (rate limited)."""
@@ -198,21 +220,35 @@ class TrackerService:
 
 async def _receive(service: TrackerService, inbound: Link, outbound: Link) -> None:
     """Frames in, estimates out; the loop is given back every ``YIELD_EVERY`` frames, so that
-    a datagram packed with frames cannot hold it (heartbeats, signals) for longer than that."""
+    a datagram packed with frames cannot hold it (heartbeats, signals) for longer than that.
+
+    What is queued is processed as one batch (at most ``YIELD_EVERY`` frames): its estimates
+    go out together when the queue is empty or the loop is given back (:meth:`hold_sends`),
+    so an estimate waits at most for the rest of its batch, and a lone measurement's estimate
+    is sent as soon as it is made."""
     n = 0
-    while True:
-        data, address = await inbound.recv()
-        answered = False
-        for frame in service.decode(data):
-            answered = service.process_frame(frame, address, outbound) or answered
-            n += 1
+    try:
+        while True:
+            if not inbound.pending():
+                service.flush()  # nothing more queued: the batch's estimates go now
+            data, address = await inbound.recv()
+            service.hold_sends()
+            answered = False
+            for frame in service.decode(data):
+                answered = service.process_frame(frame, address, outbound) or answered
+                n += 1
+                if n % YIELD_EVERY == 0:
+                    service.flush()
+                    await asyncio.sleep(0)  # stay responsive under a flood: heartbeats, signals
+                    service.hold_sends()
+            n += 1  # a datagram of junk is work too
+            if answered:
+                service.answer(inbound, address)  # the sender of a fused frame, not a stranger
             if n % YIELD_EVERY == 0:
-                await asyncio.sleep(0)  # stay responsive under a flood: heartbeats, signals
-        n += 1  # a datagram of junk is work too
-        if answered:
-            service.answer(inbound, address)  # the sender of a fused frame, not a stranger
-        if n % YIELD_EVERY == 0:
-            await asyncio.sleep(0)
+                service.flush()
+                await asyncio.sleep(0)
+    finally:
+        service.flush()  # cancelled mid-batch (the stop): what was made still goes
 
 
 async def _drain(service: TrackerService, outbound: Link) -> None:

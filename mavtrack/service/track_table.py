@@ -80,7 +80,10 @@ class TrackTable:
         return sorted((t for q in self._queues() for t in q), key=_order)
 
     def get(self, target_id: TrackKey) -> Track | None:
-        for q in self._queues():
+        track = self._live.get(target_id)  # most are (a key is in one queue at most)
+        if track is not None:
+            return track
+        for q in (self._coasting, self._initiating):
             track = q.get(target_id)
             if track is not None:
                 return track
@@ -99,6 +102,11 @@ class TrackTable:
 
     def measured(self, target_id: TrackKey) -> None:
         """A measurement reached the track: it is the freshest of its queue now."""
+        live = self._live
+        track = live.get(target_id)
+        if track is not None and track.state is not None:  # the common case: freshest now
+            live.move_to_end(target_id)
+            return
         track = self.get(target_id)
         if track is None:
             return

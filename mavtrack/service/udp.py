@@ -12,8 +12,11 @@ after a valid frame of it) it sends to that replier alone, as mavutil's udpbcast
 first reply it hears (mavutil takes any reply; here, as for udpin, only one the owner accepts).
 Received datagrams wait in a bounded queue: when it is full the oldest is dropped and counted,
 so a flood can cost data but never memory or responsiveness. Before that queue stands the
-kernel's socket buffer: asyncio reads one datagram per loop iteration, so under a flood it is
-usually the kernel that drops (the newest). Linux counts those drops per socket, and
+kernel's socket buffer. asyncio reads one datagram per readiness; the link then drains what else
+is waiting on the socket, up to :data:`DRAIN_PER_WAKEUP` datagrams and never more than leaves a
+place free in its queue, so a burst costs one loop iteration per few dozen datagrams rather than one
+each, and a flood that outruns the owner is still dropped by the kernel (the newest), not read
+only to be dropped again. Linux counts those drops per socket, and
 :meth:`UdpLink.refresh_kernel_drops` reads them from /proc/net/udp, so that every datagram that
 reached the host is accounted for: received by us, or dropped by the kernel or by our queue.
 """
@@ -31,6 +34,11 @@ from typing import Any
 from mavtrack.mavlink.endpoints import UdpEndpoint, parse_udp_endpoint
 
 Address = tuple[Any, ...]
+
+# datagrams read from the socket per readiness, beyond the one asyncio reads: a wake-up's work is
+# bounded like the owner's (serve's YIELD_EVERY), so heartbeats and signals still get their turn
+DRAIN_PER_WAKEUP = 64
+MAX_DATAGRAM_BYTES = 256 * 1024  # what asyncio's datagram transport asks recvfrom for
 
 
 @dataclass
@@ -107,6 +115,7 @@ class UdpLink(ReceivingLink):
         self._transport: asyncio.DatagramTransport | None = None
         self._peer: Address | None = None
         self._broadcasting = False  # udpbcast before answer() named a replier
+        self._raw: socket.socket | None = None  # the transport's socket (a dup), drained on wake
 
     @classmethod
     async def open(cls, endpoint: UdpEndpoint | str, queue_size: int = 4096) -> UdpLink:
@@ -132,6 +141,9 @@ class UdpLink(ReceivingLink):
             for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
                 with contextlib.suppress(OSError):
                     sock.setsockopt(socket.SOL_SOCKET, opt, 4 * 1024 * 1024)
+            # the same kernel socket, non-blocking like the transport's: read the rest of a burst
+            with contextlib.suppress(OSError):
+                link._raw = sock.dup()
         link._transport = transport
         return link
 
@@ -210,6 +222,9 @@ class UdpLink(ReceivingLink):
     def close(self) -> None:
         if self._transport is not None:
             self._transport.close()
+        if self._raw is not None:
+            self._raw.close()
+            self._raw = None
 
     async def aclose(self) -> None:
         """:meth:`close`, nothing more to wait for (asyncio's close still sends the datagrams
@@ -225,3 +240,25 @@ class UdpLink(ReceivingLink):
     def _received(self, data: bytes, addr: Address) -> None:
         self.counters.bytes_received += len(data)
         self._enqueue(data, addr)
+        self._drain()
+
+    def _drain(self) -> None:
+        """What else waits on the socket, into the queue: at most :data:`DRAIN_PER_WAKEUP`
+        datagrams and no more than leaves one place free in the queue (the rest waits in the
+        kernel's buffer, whose drops are counted too). A socket error is kept, as asyncio's
+        would be."""
+        raw = self._raw
+        if raw is None or self._transport is None or self._transport.is_closing():
+            return
+        # one place left for asyncio's own read at the next readiness, which may come before
+        # the owner has taken anything: the drain itself never makes the queue drop
+        for _ in range(min(DRAIN_PER_WAKEUP, self._queue_size - len(self._queue) - 1)):
+            try:
+                data, addr = raw.recvfrom(MAX_DATAGRAM_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                self._error(exc)
+                return
+            self.counters.bytes_received += len(data)
+            self._enqueue(data, addr)

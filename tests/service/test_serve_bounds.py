@@ -35,6 +35,9 @@ class FakeIn:
         await asyncio.Event().wait()
         raise AssertionError("unreachable")
 
+    def pending(self) -> int:
+        return len(self.datagrams)
+
     def answer(self, addr: tuple) -> bool:
         self.answered.append(addr)
         self.peer = addr
