@@ -9,6 +9,11 @@ through here; :mod:`mavtrack.evaluation` itself only sees plain arrays
 
 Estimates are produced in one place, :func:`estimate`: plain arrays and the filter's
 configuration in, plain arrays out.
+
+A study is run whole (:func:`run_scenario`, :func:`compare`: every run's arrays kept, for the
+figures) or a chunk of runs at a time (:func:`scenario_stats`, ``compare(keep_runs=False)``:
+memory flat in the number of runs, here or on a Dask cluster), with the same numbers
+(:mod:`mavtrack.evaluation.chunks`).
 """
 
 from __future__ import annotations
@@ -28,33 +33,41 @@ from mavtrack.sim.scenario import (
 )
 
 from .config import FilterConfig, ScenarioConfig
+from .evaluation.chunks import chunk_bounds, chunk_runs, run_in_order
 from .evaluation.compare import Comparison, MethodRun, method_run
 from .evaluation.convergence import Array
 from .evaluation.crb import Bound, posterior_crb
 from .evaluation.estimates import Estimates
 from .evaluation.montecarlo import ScenarioResult, evaluate
+from .evaluation.stats import ScenarioStats, finish
+from .evaluation.tally import Accumulator, Tally, tally_of
 from .evaluation.truth import ScenarioTruth
 from .filter import run
 
 __all__ = [
     "DRAW",
     "METHODS",
+    "RUNS",
     "StepReport",
     "bound",
     "compare",
     "estimate",
     "maneuver_intervals_s",
     "measurement_covariances",
+    "run_chunk",
     "run_scenario",
+    "scenario_stats",
     "scenario_truth",
 ]
 
 METHODS = ("paper", "imm", "vsimm")  # what `mavtrack compare` runs on the same measurements
 
 # how far a run is, for a progress line: (stage, done, total); stage DRAW counts the runs
-# drawn, a method's name ("paper", "imm", ...) the filter's steps over all runs at once
+# drawn, a method's name ("paper", "imm", ...) the filter's steps over all runs at once, RUNS
+# the runs of a chunked study done
 StepReport = Callable[[str, int, int], None]
 DRAW = "draw"
+RUNS = "runs"
 
 
 def maneuver_intervals_s(cfg: ScenarioConfig) -> tuple[tuple[float, float], ...]:
@@ -155,6 +168,80 @@ def bound(cfg: ScenarioConfig, sigma_w_mps2: float | None = None) -> Bound:
     )
 
 
+def _method_cfg(cfg: ScenarioConfig, method: str) -> ScenarioConfig:
+    return cfg.model_copy(update={"filter": cfg.filter.model_copy(update={"method": method})})
+
+
+def _study_cfgs(cfg: ScenarioConfig, methods: tuple[str, ...] | None) -> list[ScenarioConfig]:
+    """What each estimation of a study runs: ``cfg`` itself (None), or each method's."""
+    return [cfg] if methods is None else [_method_cfg(cfg, m) for m in methods]
+
+
+def run_chunk(
+    cfg: ScenarioConfig, seed: int, first: int, runs: int, methods: tuple[str, ...] | None
+) -> list[Tally]:
+    """Runs ``first`` .. ``first + runs - 1`` of a study, estimated and tallied: by ``cfg``'s
+    own filter without covariances (``methods`` None: ``mavtrack scenario``), or by each
+    method with them (``compare``). One chunk's task, here or on a Dask worker."""
+    data = monte_carlo(cfg, runs, seed, first=first)
+    truth_ = scenario_truth(cfg, data)
+    tallies = []
+    for study_cfg in _study_cfgs(cfg, methods):
+        estimates = _estimate_runs(study_cfg.filter, data, methods is not None)
+        tallies.append(tally_of(evaluate(study_cfg, seed, truth_, estimates)))
+    return tallies
+
+
+def _chunked(
+    cfg: ScenarioConfig,
+    runs: int,
+    seed: int,
+    methods: tuple[str, ...] | None,
+    size: int | None,
+    scheduler: str | None,
+    on_step: StepReport | None,
+) -> list[ScenarioStats]:
+    """A study a chunk at a time (``size`` runs, by default :func:`chunk_runs`'s), the
+    chunks' tallies merged in run order and finished, one per estimation."""
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    cfgs = _study_cfgs(cfg, methods)
+    times_s = measurement_times_s(cfg)
+    modes = [len(c.filter.estimator().mode_names) for c in cfgs]
+    if size is None:
+        size = chunk_runs(times_s.size, max(modes), covariance=methods is not None)
+    bounds = chunk_bounds(runs, size)
+    tasks = [(cfg, seed, first, n, methods) for first, n in bounds]
+    study = [Accumulator() for _ in cfgs]
+    for (first, n), tallies in zip(bounds, run_in_order(run_chunk, tasks, scheduler), strict=True):
+        for acc, t in zip(study, tallies, strict=True):
+            acc.add(t)
+        del tallies
+        if on_step is not None:
+            on_step(RUNS, first + n, runs)
+    intervals = maneuver_intervals_s(cfg)
+    return [
+        finish(acc.tally(), c, seed, times_s, intervals, c.filter.estimator().mode_names)
+        for acc, c in zip(study, cfgs, strict=True)
+    ]
+
+
+def scenario_stats(
+    cfg: ScenarioConfig,
+    runs: int,
+    seed: int,
+    *,
+    chunk: int | None = None,
+    scheduler: str | None = None,
+    on_step: StepReport | None = None,
+) -> ScenarioStats:
+    """:func:`run_scenario`'s statistics, a chunk of ``chunk`` runs at a time (by default
+    :func:`~mavtrack.evaluation.chunks.chunk_runs`'s), in this process or on the Dask
+    scheduler at ``scheduler``: the same numbers, in memory flat in ``runs``."""
+    (stats,) = _chunked(cfg, runs, seed, None, chunk, scheduler, on_step)
+    return stats
+
+
 def compare(
     cfg: ScenarioConfig,
     runs: int,
@@ -162,21 +249,27 @@ def compare(
     methods: tuple[str, ...] = METHODS,
     *,
     on_step: StepReport | None = None,
+    keep_runs: bool = True,
+    chunk: int | None = None,
+    scheduler: str | None = None,
 ) -> Comparison:
     """Every method on the same ``runs`` Monte Carlo runs of ``cfg`` (drawn once); ``on_step``
-    is told how far (see :data:`StepReport`)."""
+    is told how far (see :data:`StepReport`). ``keep_runs``: every run's arrays kept (the
+    figures need them); else a chunk at a time as :func:`scenario_stats`, the same numbers."""
     unknown = sorted(set(methods) - set(METHODS))
     if unknown:
         raise ValueError(f"unknown method(s) {unknown}: expected some of {list(METHODS)}")
-    data = _draw(cfg, runs, seed, on_step)
-    scenario = scenario_truth(cfg, data)
     out: dict[str, MethodRun] = {}
-    for method in methods:
-        method_cfg = cfg.model_copy(
-            update={"filter": cfg.filter.model_copy(update={"method": method})}
-        )
-        estimates = _estimate_runs(method_cfg.filter, data, True, on_step)
-        out[method] = method_run(method, evaluate(method_cfg, seed, scenario, estimates))
+    if keep_runs:
+        data = _draw(cfg, runs, seed, on_step)
+        scenario = scenario_truth(cfg, data)
+        for method in methods:
+            method_cfg = _method_cfg(cfg, method)
+            estimates = _estimate_runs(method_cfg.filter, data, True, on_step)
+            out[method] = method_run(method, evaluate(method_cfg, seed, scenario, estimates))
+    else:
+        stats = _chunked(cfg, runs, seed, methods, chunk, scheduler, on_step)
+        out = {m: MethodRun(m, s) for m, s in zip(methods, stats, strict=True)}
     limit = bound(cfg)
     same = cfg.filter.sigma_w_mps2 == limit.sigma_w_mps2  # the filters' plant noise is the truth's
     model_limit = limit if same else bound(cfg, cfg.filter.sigma_w_mps2)

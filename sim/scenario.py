@@ -156,8 +156,14 @@ def sensor_noise(cfg: ScenarioConfig) -> SensorNoise:
     )
 
 
-def run_rngs(seed: int, runs: int) -> list[np.random.Generator]:
-    return [np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(runs)]
+def run_rngs(seed: int, runs: int, first: int = 0) -> list[np.random.Generator]:
+    """Runs ``first`` .. ``first + runs - 1``: run i's generator is the i-th child of
+    ``SeedSequence(seed)`` (``spawn_key=(i,)``, what ``spawn`` gives it), whatever else is
+    drawn, so a study cut into chunks draws every run as the whole study does."""
+    return [
+        np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
+        for i in range(first, first + runs)
+    ]
 
 
 def truth(cfg: ScenarioConfig, rng: np.random.Generator | None = None) -> Truth:
@@ -186,15 +192,18 @@ def monte_carlo(
     runs: int,
     seed: int,
     on_run: Callable[[int, int], None] | None = None,
+    first: int = 0,
 ) -> MonteCarloData:
-    """``runs`` runs of ``cfg``, run i drawn from (seed, i); ``on_run`` (a progress line) is
-    called after each with the runs drawn and ``runs``."""
+    """``runs`` runs of ``cfg`` from run ``first`` on, run i drawn from (seed, i); ``on_run``
+    (a progress line) is called after each with the runs drawn and ``runs``."""
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
     noise = sensor_noise(cfg)
+    base = truth(cfg)  # the noise-free paths, every run's: truth(cfg, rng) adds the noise to them
     truths, zs = [], []
-    for i, rng in enumerate(run_rngs(seed, runs), start=1):
-        tr = truth(cfg, rng)
+    for i, rng in enumerate(run_rngs(seed, runs, first), start=1):
+        target = add_velocity_noise(base.target, cfg.target.velocity_noise_mps2, rng)
+        tr = Truth(base.observer, target)
         truths.append(tr)
         zs.append(noisy_measurements(tr.relative_enu_m, noise, rng))
         if on_run is not None:

@@ -7,7 +7,8 @@ initiation or lost on the way to the station, are left out):
 
 - the share of those steps whose absolute error is within the tolerance;
 - the 50th, 90th and 99th percentiles of the absolute error (numpy's default, linear
-  interpolation between order statistics).
+  interpolation between order statistics) of the errors rounded down to 10 bits after the
+  leading one (under 0.1 %: :mod:`.histogram`, so that chunks of runs add up exactly).
 
 A phase with no estimated step gives None.
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .convergence import Array, BoolArray
+from .histogram import Histogram
 
 PERCENTILES = (50, 90, 99)
 
@@ -37,8 +39,12 @@ def within_share(error: Array, tolerance: float, phase: BoolArray) -> float | No
 
 def error_percentiles(error: Array, phase: BoolArray) -> dict[str, float | None]:
     """{"p50", "p90", "p99"} of the absolute error (N, T) over the phase's estimated steps."""
-    values = _pooled(error, phase)
-    if not values.size:
+    return percentiles_of(Histogram.of(_pooled(error, phase)))
+
+
+def percentiles_of(histogram: Histogram) -> dict[str, float | None]:
+    """{"p50", "p90", "p99"} of a histogram of absolute errors."""
+    pct = histogram.percentiles(PERCENTILES)
+    if pct is None:
         return {f"p{q}": None for q in PERCENTILES}
-    pct = np.percentile(values, PERCENTILES)
     return {f"p{q}": float(v) for q, v in zip(PERCENTILES, pct, strict=True)}

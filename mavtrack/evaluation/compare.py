@@ -22,33 +22,49 @@ from typing import Any
 import numpy as np
 
 from ..config import ScenarioConfig
-from .consistency import Average, Consistency, consistency
+from .consistency import Average, Consistency
 from .convergence import Array
 from .crb import Bound
-from .montecarlo import ScenarioResult, rmse_over_time
+from .montecarlo import ScenarioResult
 from .report import fmt_s, format_table, series, to_json
+from .stats import ScenarioStats, stats_of
 
 
 @dataclass(frozen=True)
 class MethodRun:
     method: str
-    result: ScenarioResult  # with the covariances stored
-    consistency: Consistency
+    stats: ScenarioStats  # with NEES (the covariances were stored)
+    result: ScenarioResult | None = None  # every run's arrays, when kept (for the figures)
+
+    @property
+    def consistency(self) -> Consistency:
+        return self.stats.consistency
 
     @property
     def mode_probabilities(self) -> Array | None:
-        """(N, T, M) of a multiple-model estimator (the IMM), else None."""
-        return self.result.estimates.mode_probabilities
+        """(N, T, M) of a multiple-model estimator (the IMM), else None (the runs kept)."""
+        return self.whole().estimates.mode_probabilities
+
+    @property
+    def mode_means(self) -> Array | None:
+        """(T, M) mean over runs of a multiple-model estimator's (the IMM's), else None."""
+        return self.stats.mode_means
 
     @property
     def mode_names(self) -> tuple[str, ...]:
         """Its modes, in the order of the probabilities."""
-        return self.result.estimates.mode_names
+        return self.stats.mode_names
+
+    def whole(self) -> ScenarioResult:
+        """Every run's arrays (a comparison made with them kept), for the figures."""
+        if self.result is None:
+            raise ValueError(f"{self.method}: the runs were not kept (only their statistics)")
+        return self.result
 
 
 def method_run(method: str, result: ScenarioResult) -> MethodRun:
-    """A method's scored result with its consistency (the result must hold covariances)."""
-    return MethodRun(method, result, consistency(result))
+    """A method's scored result, kept whole, with its statistics (it must hold covariances)."""
+    return MethodRun(method, stats_of(result), result)
 
 
 @dataclass(frozen=True)
@@ -61,12 +77,12 @@ class Comparison:
 
     @property
     def runs(self) -> int:
-        return next(iter(self.methods.values())).result.runs
+        return next(iter(self.methods.values())).stats.runs
 
     @property
     def maneuver_intervals_s(self) -> tuple[tuple[float, float], ...]:
         """The true maneuvers, the same for every method (the same runs)."""
-        return next(iter(self.methods.values())).result.truth.maneuver_intervals_s
+        return next(iter(self.methods.values())).stats.maneuver_intervals_s
 
     @functools.cached_property
     def reports(self) -> dict[str, dict[str, Any]]:
@@ -75,11 +91,14 @@ class Comparison:
         return {name: method_json(self, name) for name in self.methods}
 
 
-def efficiency(result: ScenarioResult, bound: Bound) -> dict[str, dict[str, float | None]]:
+def efficiency(
+    result: ScenarioResult | ScenarioStats, bound: Bound
+) -> dict[str, dict[str, float | None]]:
     """Per phase: the mean over its steps of RMSE / bound, for position and velocity."""
-    pos, vel = rmse_over_time(result)
+    stats = stats_of(result) if isinstance(result, ScenarioResult) else result
+    pos, vel = stats.rmse_position_m, stats.rmse_velocity_mps
     out: dict[str, dict[str, float | None]] = {}
-    for phase, mask in result.phases.items():
+    for phase, mask in stats.phases.items():
         row: dict[str, float | None] = {}
         for name, rmse, limit in (
             ("position", pos, bound.position_m),
@@ -108,17 +127,16 @@ def method_json(comp: Comparison, method: str) -> dict[str, Any]:
     """``mavtrack scenario --json``'s object plus method, bound, efficiency, consistency, modes."""
     m = comp.methods[method]
     modes = None
-    if m.mode_probabilities is not None:
-        mean = np.mean(m.mode_probabilities, axis=0)
-        modes = {name: series(mean[:, i]) for i, name in enumerate(m.mode_names)}
+    if m.mode_means is not None:
+        modes = {name: series(m.mode_means[:, i]) for i, name in enumerate(m.mode_names)}
     return {
-        **to_json(m.result),
+        **to_json(m.stats),
         "method": method,
         "scenario": comp.cfg.name,
         "bound": _bound_json(comp.bound),
         "model_bound": _bound_json(comp.model_bound),
-        "efficiency": efficiency(m.result, comp.bound),
-        "model_efficiency": efficiency(m.result, comp.model_bound),
+        "efficiency": efficiency(m.stats, comp.bound),
+        "model_efficiency": efficiency(m.stats, comp.model_bound),
         "consistency": {
             "nees": _average_json(m.consistency.nees),
             "nis": _average_json(m.consistency.nis),

@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 
 from .compare import Comparison
-from .montecarlo import rmse_over_time
 from .plots import TURN_SHADE, new_figure, save_figure, write_figures
 
 __all__ = ["COMPARISON_FIGURES", "write_comparison_figures", "write_sweep_figure"]
@@ -53,7 +52,10 @@ def _rmse_bound(fig: Any, comp: Comparison) -> None:
     bounds = [(comp.bound, "-")]
     if comp.model_bound.sigma_w_mps2 != comp.bound.sigma_w_mps2:
         bounds.append((comp.model_bound, "--"))
-    rmse = {name: rmse_over_time(m.result) for name, m in comp.methods.items()}
+    rmse = {
+        name: (m.stats.rmse_position_m, m.stats.rmse_velocity_mps)
+        for name, m in comp.methods.items()
+    }
     for ax, index, unit, quantity in ((top, 0, "m", "position"), (bottom, 1, "m/s", "velocity")):
         _shade_maneuvers(ax, comp, label=ax is top)
         for name, values in rmse.items():
@@ -106,7 +108,7 @@ def _consistency(fig: Any, comp: Comparison) -> None:
 
 def _with_modes(comp: Comparison) -> list[tuple[str, Any]]:
     """The methods whose estimates carry mode probabilities, in the order run."""
-    return [(n, m) for n, m in comp.methods.items() if m.mode_probabilities is not None]
+    return [(n, m) for n, m in comp.methods.items() if m.mode_means is not None]
 
 
 def _modes(fig: Any, comp: Comparison) -> None:
@@ -115,7 +117,7 @@ def _modes(fig: Any, comp: Comparison) -> None:
     t = comp.bound.time_s
     for ax, (method, m) in zip(axes, methods, strict=True):
         _shade_maneuvers(ax, comp, label=ax is axes[0])
-        mu = m.mode_probabilities
+        mu = m.whole().estimates.mode_probabilities
         for i, name in enumerate(m.mode_names):
             ax.plot(t, np.mean(mu[..., i], axis=0), linewidth=1.2, label=f"P({name}), mean")
         turning = np.mean(mu[..., 0] < 0.5, axis=0)
@@ -154,7 +156,7 @@ def write_comparison_figures(comp: Comparison, outdir: Path) -> list[Path]:
         save_figure(fig, path)
         written.append(path)
     for method, m in comp.methods.items():
-        written += write_figures(m.result, folder / method)
+        written += write_figures(m.whole(), folder / method)
     return written
 
 
@@ -181,9 +183,9 @@ def write_sweep_figure(
             for i, (r, label) in enumerate(zip(runs, labels, strict=True))
         ]  # fmt: skip
         for run, text, color in drawn:
-            t = run.result.truth.times_s
+            t = run.stats.times_s
             kw = {"color": color, "linestyle": style, "linewidth": 1.0}
-            top.semilogy(t, rmse_over_time(run.result)[1], label=text, **kw)
+            top.semilogy(t, run.stats.rmse_velocity_mps, label=text, **kw)
             bottom.semilogy(t, run.consistency.nees.values, **kw)
     one_bound = all(_same_bound(c.bound, first.bound) for c in comparisons)
     for i, (comp, label) in enumerate(zip(comparisons, labels, strict=True)):
@@ -211,8 +213,13 @@ def write_sweep_figure(
 
 
 def _same_result(a: Any, b: Any) -> bool:
-    xa, xb = a.result.estimates.x, b.result.estimates.x
-    return bool(xa.shape == xb.shape and np.array_equal(xa, xb, equal_nan=True))
+    """The same curves: the RMSE and the NEES of every step alike."""
+    pairs = (
+        (a.stats.rmse_velocity_mps, b.stats.rmse_velocity_mps),
+        (a.stats.rmse_position_m, b.stats.rmse_position_m),
+        (a.consistency.nees.values, b.consistency.nees.values),
+    )
+    return all(u.shape == v.shape and np.array_equal(u, v, equal_nan=True) for u, v in pairs)
 
 
 def _same_bound(a: Any, b: Any) -> bool:

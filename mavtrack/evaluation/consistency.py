@@ -77,9 +77,18 @@ def nees(result: ScenarioResult) -> Array:
 
 def _average(values: Array, dof: int, phases: dict[str, BoolArray]) -> Average:
     """Average over runs at the steps every run defines; the share inside the band."""
-    runs = values.shape[0]
-    defined = np.isfinite(values).all(axis=0)
-    avg = np.where(defined, np.mean(np.where(defined, values, 0.0), axis=0), np.nan)
+    finite = np.isfinite(values)
+    sums = np.sum(np.where(finite, values, 0.0), axis=0)
+    return average_from_sums(sums, finite.sum(axis=0), values.shape[0], dof, phases)
+
+
+def average_from_sums(
+    sums: Array, defined_runs: np.ndarray, runs: int, dof: int, phases: dict[str, BoolArray]
+) -> Average:
+    """:func:`_average` from the per-step sums over the runs that define a step, and how many
+    do (a chunked study's tally): a step is averaged where every run defines it."""
+    defined = defined_runs == runs
+    avg = np.where(defined, sums / runs, np.nan)
     lo, hi = band(dof, runs)
     within = (avg >= lo) & (avg <= hi)
     inside: dict[str, float | None] = {}

@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 
-from .accuracy import error_percentiles, within_share
-from .convergence import TABLE2_QUANTITIES, Array, summarize
-from .montecarlo import ScenarioResult, detection_delays_s, rmse_over_time
+from .convergence import QUANTITIES, TABLE2_QUANTITIES, Array, summarize
+from .montecarlo import ScenarioResult
 from .phases import merged
+from .stats import ScenarioStats, stats_of
 
 ROWS = (*TABLE2_QUANTITIES, "total", "vertical_speed")
 
@@ -47,17 +47,18 @@ def series(values: Array) -> list[float | None]:
     return [_finite_or_none(v) for v in values.tolist()]
 
 
-def to_json(result: ScenarioResult) -> dict[str, Any]:
-    paper = result.cfg.paper
+def to_json(result: ScenarioResult | ScenarioStats) -> dict[str, Any]:
+    """The report of a result held whole or of a study's statistics (the same numbers)."""
+    stats = stats_of(result) if isinstance(result, ScenarioResult) else result
+    paper = stats.cfg.paper
     convergence: dict[str, Any] = {}
-    for seg, times in result.convergence.items():
+    for seg, times in stats.convergence.items():
         paper_seg = getattr(paper, seg) if paper is not None else None
         convergence[seg] = {
             q: {**asdict(summarize(times[q])), "paper_s": getattr(paper_seg, f"{q}_s", None)}
             for q in ROWS
         }
-    pos, vel = rmse_over_time(result)
-    t = result.truth.times_s
+    pos, vel = stats.rmse_position_m, stats.rmse_velocity_mps
     mean = {
         phase: {
             "position_m": _finite_or_none(float(np.nanmean(pos[m])))
@@ -67,38 +68,51 @@ def to_json(result: ScenarioResult) -> dict[str, Any]:
             if np.isfinite(vel[m]).any()
             else None,
         }
-        for phase, m in result.phases.items()
+        for phase, m in stats.phases.items()
     }
+    counts, n = stats.counts, stats.runs
     flags: dict[str, Any] = {  # None for a phase with no step (a run that ends in the turn)
-        phase: float(np.mean(result.estimates.maneuver[:, m])) if m.any() else None
-        for phase, m in result.phases.items()
+        phase: _share(counts["maneuver"], m, n * int(m.sum())) if m.any() else None
+        for phase, m in stats.phases.items()
     }
-    flags["detection_delay_s"] = asdict(summarize(detection_delays_s(result)))
-    all_phases = {**result.phases, **result.maneuver_phases}
-    errors, tol = result.errors.by_quantity(), result.tolerances
+    flags["detection_delay_s"] = asdict(summarize(stats.detection_delays_s))
+    all_phases = {**stats.phases, **stats.maneuver_phases}
+    tol = stats.tolerances
     return {
-        "scenario": result.cfg.name,
-        "runs": result.runs,
-        "seed": result.seed,
+        "scenario": stats.cfg.name,
+        "runs": n,
+        "seed": stats.seed,
         "convergence": convergence,
         "rmse": {
-            "time_s": t.tolist(),
+            "time_s": stats.times_s.tolist(),
             "position_m": series(pos),
             "velocity_mps": series(vel),
             "mean": mean,
         },
         "maneuver_flags": flags,
         "tolerances": tol,
-        "maneuver_intervals_s": [list(m) for m in merged(result.truth.maneuver_intervals_s)],
+        "maneuver_intervals_s": [list(m) for m in merged(stats.maneuver_intervals_s)],
         "within_tolerance": {
-            phase: {q: within_share(e, tol[q], m) for q, e in errors.items()}
+            phase: {q: _within(counts[f"within/{q}"], counts[f"finite/{q}"], m) for q in QUANTITIES}
             for phase, m in all_phases.items()
         },
         "error_percentiles": {
-            phase: {q: error_percentiles(e, m) for q, e in errors.items()}
-            for phase, m in all_phases.items()
+            phase: {q: stats.error_percentiles[phase][q] for q in QUANTITIES}
+            for phase in all_phases
         },
     }
+
+
+def _share(count: np.ndarray, mask: np.ndarray, of: int) -> float:
+    """A count over runs summed over the steps of ``mask``, as a share of ``of``."""
+    return float(int(count[mask].sum()) / of)
+
+
+def _within(within: np.ndarray, finite: np.ndarray, mask: np.ndarray) -> float | None:
+    """The share of estimated (run, step) pairs of a phase within tolerance (as
+    :func:`.accuracy.within_share`), None when it has none."""
+    have = int(finite[mask].sum())
+    return _share(within, mask, have) if have else None
 
 
 def fmt_s(v: float | None) -> str:
