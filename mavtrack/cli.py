@@ -1,4 +1,10 @@
-"""Command line: argument parsing only; the work is done by the packages it calls."""
+"""Command line: argument parsing only; the work is done by the packages it calls.
+
+Each command imports what it uses inside its own function: this module's imports are the
+standard library's and mavtrack's lightest modules, so ``mavtrack --help`` loads neither numpy
+nor pydantic nor the MAVLink dialect, and ``mavtrack serve`` no plotting, simulation or
+evaluation (tests/test_lazy_imports.py keeps it so).
+"""
 
 from __future__ import annotations
 
@@ -8,42 +14,71 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Final
 
 from . import __version__
-from .config import ConfigError, TrackerConfig, load_scenario, load_tracker
-from .mavlink.endpoints import parse_endpoint
-from .mavlink.signing import SigningKey, load_key
+from .errors import ConfigError
 from .progress import ProgressLine
 from .shipped import DEFAULT_SCENARIO, ScenarioNotFound, resolve_scenario
 
+if TYPE_CHECKING:
+    from .config import TrackerConfig
+    from .mavlink.signing import SigningKey
+
 
 def _scenario(args: argparse.Namespace) -> int:
+    from .config import load_scenario
     from .evaluation.report import format_table, to_json
-    from .scenario_runs import run_scenario
+    from .scenario_runs import run_scenario, scenario_stats
 
     cfg = load_scenario(args.file, args.set)
     _plots_need_matplotlib(args)
+    _check_scheduler(args, figures_need_runs=True)
     with _progress_line(MONTE_CARLO_PROGRESS_DELAY_S) as line:
         on_step = _monte_carlo_steps(line, f"scenario {cfg.name} ({args.runs} runs)")
-        result = run_scenario(cfg, args.runs, args.seed, on_step=on_step)
-    report = to_json(result)
+        # the figures need every run's arrays; the tables only statistics, a chunk at a time
+        whole = None
+        if args.plots is not None:
+            whole = run_scenario(cfg, args.runs, args.seed, on_step=on_step)
+        stats = whole or scenario_stats(
+            cfg, args.runs, args.seed, scheduler=args.scheduler, on_step=on_step
+        )
+    report = to_json(stats)
     print(format_table(report))
     if args.json is not None:
         _write_json(args.json, report)
-    if args.plots is not None:
+    if whole is not None:
         from .evaluation.plots import write_figures
 
-        for path in write_figures(result, args.plots):
+        for path in write_figures(whole, args.plots):
             print(f"wrote {path}")
     return 0
 
 
+def _check_scheduler(args: argparse.Namespace, figures_need_runs: bool) -> None:
+    """--scheduler: Dask's distributed installed, and no --plots that needs every run here."""
+    if args.scheduler is None:
+        return
+    from .evaluation.dask_runs import missing_distributed
+
+    why = missing_distributed()
+    if why is not None:
+        raise ValueError(why)
+    if figures_need_runs and args.plots is not None:
+        raise ValueError(
+            "--plots draws every run, so the runs are made in this process: "
+            "leave out --scheduler (or --plots)"
+        )
+
+
 def _compare(args: argparse.Namespace) -> int:
+    from .config import load_scenario
     from .evaluation.compare import comparison_json, format_comparison
     from .scenario_runs import compare
 
     args.files = _scenario_files(args.files, args.set)
     _plots_need_matplotlib(args)
+    _check_scheduler(args, figures_need_runs=args.sweep is None)  # a sweep's figure needs none
     if args.sweep is not None:
         return _sweep(args)
     reports: list[dict[str, object]] = []
@@ -51,7 +86,10 @@ def _compare(args: argparse.Namespace) -> int:
         for i, file in enumerate(args.files, start=1):
             cfg = load_scenario(file, args.set)
             where = f"compare {i}/{len(args.files)} {cfg.name} ({args.runs} runs)"
-            comparison = compare(cfg, args.runs, args.seed, on_step=_monte_carlo_steps(line, where))
+            comparison = compare(
+                cfg, args.runs, args.seed, on_step=_monte_carlo_steps(line, where),
+                keep_runs=args.plots is not None, scheduler=args.scheduler,
+            )  # fmt: skip
             line.clear()  # the table goes to the same terminal
             print(format_comparison(comparison), end="\n\n", flush=True)
             reports += comparison_json(comparison)
@@ -83,6 +121,7 @@ def _scenario_files(files: list[Path], overrides: list[str]) -> list[Path]:
     a note."""
     import tomllib
 
+    from mavtrack.config import TrackerConfig, load_scenario
     from mavtrack.sim.scenario import (
         recorded_target,  # the CLI is a composition root: it may import sim
     )
@@ -105,6 +144,7 @@ def _scenario_files(files: list[Path], overrides: list[str]) -> list[Path]:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from .config import load_scenario
     from .evaluation.sweep import format_sweep, label, parse_sweep, sweep_json
     from .scenario_runs import compare
 
@@ -121,7 +161,11 @@ def _sweep(args: argparse.Namespace) -> int:
                     f"{args.runs} runs)"
                 )
                 on_step = _monte_carlo_steps(line, where)
-                comparisons.append(compare(cfg, args.runs, args.seed, on_step=on_step))
+                comparison = compare(
+                    cfg, args.runs, args.seed, on_step=on_step, keep_runs=False,
+                    scheduler=args.scheduler,
+                )  # fmt: skip
+                comparisons.append(comparison)
             line.clear()  # the table goes to the same terminal
             print(format_sweep(sweep, comparisons), end="\n\n", flush=True)
             reports += sweep_json(sweep, comparisons)
@@ -153,7 +197,11 @@ def _monte_carlo_steps(line: ProgressLine, where: str) -> Callable[[str, int, in
         return None
 
     def on_step(stage: str, done: int, total: int) -> None:
-        what = f"drawing runs {done}/{total}" if stage == "draw" else f"{stage} step {done}/{total}"
+        what = (
+            f"drawing runs {done}/{total}" if stage == "draw"
+            else f"runs done {done}/{total}" if stage == "runs"
+            else f"{stage} step {done}/{total}"
+        )  # fmt: skip
         line.update(time.monotonic(), f"{where}: {what}")
 
     return on_step
@@ -190,6 +238,8 @@ def _write_json(path: Path, data: object, *, allow_nan: bool = False) -> None:
 
 def _tracker_config(args: argparse.Namespace) -> TrackerConfig:
     """--config (or the built-in defaults, which are config/tracker.toml's), then --set."""
+    from .config import load_tracker
+
     return load_tracker(args.config, args.set)
 
 
@@ -197,6 +247,8 @@ def _signing_key(args: argparse.Namespace) -> SigningKey | None:
     """The key from --signing-key, its warnings on stderr (the key itself never printed)."""
     if args.signing_key is None:
         return None
+    from .mavlink.signing import load_key
+
     key = load_key(args.signing_key)
     for warning in key.warnings:
         print(f"mavtrack {args.command}: warning: {warning}", file=sys.stderr)
@@ -216,6 +268,7 @@ def _signing_state(args: argparse.Namespace) -> Path | None:
 
 
 def _sim(args: argparse.Namespace) -> int:
+    from mavtrack.config import load_scenario
     from mavtrack.sim.uav import main
 
     cfg = load_scenario(args.scenario, args.set)
@@ -348,11 +401,24 @@ def _scenario_file(text: str) -> Path:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+# mavtrack.sim.sensor_messages.SENSOR_MESSAGES, written out so that building the parser imports
+# no simulation (numpy, pydantic, the dialect); tests/test_lazy_imports.py checks the two agree
+SENSOR_MESSAGES: Final = (
+    "mavtrack",
+    "camera_tracking_geo",
+    "adsb",
+    "landing_target",
+    "gimbal_landing_target",
+    "gimbal_distance_sensor",
+)
+
 _SCENARIO_HELP = f"a shipped scenario's name (default {DEFAULT_SCENARIO}) or a scenario TOML"
 
 
 def _link(text: str) -> str:
     """A connection string (mavtrack.mavlink.endpoints), checked here: a bad one exits 2."""
+    from .mavlink.endpoints import parse_endpoint
+
     try:
         parse_endpoint(text)
     except ValueError as exc:
@@ -383,6 +449,15 @@ def _add_set(
 ) -> None:
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help=f"{what} (repeatable)"
+    )
+
+
+def _add_scheduler(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the chunks of runs on the Dask cluster whose scheduler is at ADDRESS "
+        "(e.g. tcp://10.0.0.5:8786; the extra mavtrack[dask]): the same numbers as here",
     )
 
 
@@ -423,6 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--seed", type=int, default=1, help="base seed (default 1)")
     sc.add_argument("--json", type=Path, help="write the results as JSON here")
     sc.add_argument("--plots", type=Path, help="write PNG figures into this folder")
+    _add_scheduler(sc)
     _add_set(sc)
     sc.set_defaults(func=_scenario)
 
@@ -439,6 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=V1,V2,...",
         help="run everything once per value of one setting (as --set), a summary per value",
     )
+    _add_scheduler(co)
     _add_set(co)
     co.set_defaults(func=_compare)
 
@@ -461,8 +538,6 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="fly the observer along this recording's GLOBAL_POSITION_INT track (any tlog)",
     )
-    from mavtrack.sim.sensor_messages import SENSOR_MESSAGES  # the CLI is a composition root
-
     si.add_argument(
         "--sensor-messages",
         choices=SENSOR_MESSAGES,

@@ -16,12 +16,9 @@ from typing import Any, Final, Literal, TypeVar, cast
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from .errors import ConfigError as ConfigError  # defined there for mavtrack.cli; exported here
 from .filter import Estimator, FilterParams, Imm, ImmParams, PaperFilter, Vsimm
 from .service.binding import FixedAddress, parse_source
-
-
-class ConfigError(ValueError):
-    """A configuration file that cannot be used, with the file, field and reason."""
 
 
 class _Model(BaseModel):

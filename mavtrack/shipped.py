@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import atexit
 from contextlib import ExitStack
-from importlib.resources import as_file, files
-from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Final
+from typing import TYPE_CHECKING, Final
+
+if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
 
 DEFAULT_SCENARIO: Final = "scenario2"  # what every command runs when given none
 # the tracker's own configuration ships beside the scenarios, but it is not one
@@ -32,6 +33,8 @@ class ScenarioNotFound(ValueError):
 
 
 def _folder() -> Traversable:
+    from importlib.resources import files  # here: ``mavtrack --help`` does not need it
+
     return files("mavtrack") / "scenarios"
 
 
@@ -51,6 +54,8 @@ def shipped_scenario(name: str) -> Path:
     resource = _folder() / f"{name}{_SUFFIX}"
     if isinstance(resource, Path):
         return resource
+    from importlib.resources import as_file
+
     return _extracted.enter_context(as_file(resource))
 
 

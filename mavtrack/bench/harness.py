@@ -18,15 +18,39 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from mavtrack.filter import Vsimm
+
 from .filterstep import StepFigure, load_config, run_filter_step, scenario_inputs
+from .footprint import FootprintSizes, footprint_json, run_footprint
 from .immstep import ImmStepFigure, run_imm_step
+from .junk import junk_json, run_junk_figure
 from .loopback import percentile
-from .montecarlo import MonteCarloFigure, run_monte_carlo
-from .replay import ReplayFigure, run_replay_figure, write_recording
+from .mc_memory import FLAT_RATIO as MC_FLAT_RATIO
+from .mc_memory import LARGEST_MB, mc_memory_json, run_mc_memory
+from .montecarlo import (
+    EstimatorMonteCarlo,
+    MonteCarloFigure,
+    run_monte_carlo,
+    run_monte_carlo_estimators,
+)
+from .replay import (
+    ReplayFigure,
+    foreign_json,
+    foreign_log,
+    run_foreign_figure,
+    run_replay_figure,
+    write_recording,
+)
+from .scale import FLAT_RATIO, QUICK_SCALE, ScaleSizes, run_scale
 from .service import ServiceFigure, ServiceSizes, run_service_figure
 
 SCHEMA = "mavtrack-bench/1"
-FIGURES = ("filter_step", "imm_step", "monte_carlo", "service", "replay", "memory")
+FIGURES = (
+    *("filter_step", "imm_step", "monte_carlo", "service", "replay", "memory", "scale"),
+    *("replay_foreign", "junk"),
+    "footprint",
+    "monte_carlo_memory",
+)
 
 
 @dataclass(frozen=True)
@@ -38,10 +62,16 @@ class BenchSizes:
     mc_filterpy_runs: int | None = None  # all
     mc_stonesoup_runs: int = 10
     mc_peer_repeats: int = 3
+    mc_imm_peer_runs: int = 10  # FilterPy's IMMEstimator loop, scaled to mc_runs
     service: ServiceSizes = field(default_factory=ServiceSizes)
     replay_duration_s: float = 3600.0
     replay_rate_hz: float = 10.0
-    replay_repeats: int = 3
+    replay_repeats: int = 3  # the foreign tlog's too
+    junk_datagrams: int = 2000  # of each kind, decoded 10 times per timed call
+    junk_repeats: int = 5
+    scale: ScaleSizes = field(default_factory=ScaleSizes)
+    footprint: FootprintSizes = field(default_factory=FootprintSizes)
+    mc_memory_runs: tuple[int, ...] = (1_000, 10_000, 100_000)  # mavtrack scenario --runs R
 
 
 FULL = BenchSizes()
@@ -53,6 +83,7 @@ QUICK = BenchSizes(
     mc_filterpy_runs=100,
     mc_stonesoup_runs=2,
     mc_peer_repeats=2,
+    mc_imm_peer_runs=3,
     service=ServiceSizes(
         targets=50,
         rounds=40,
@@ -64,6 +95,11 @@ QUICK = BenchSizes(
     ),
     replay_duration_s=600.0,
     replay_repeats=2,
+    junk_datagrams=1000,
+    junk_repeats=3,
+    scale=QUICK_SCALE,
+    footprint=FootprintSizes(repeats=3, idle_heartbeats=2),
+    mc_memory_runs=(200, 2_000),
 )
 
 
@@ -95,7 +131,9 @@ def run_bench(
         figs["filter_step"] = filter_step_json(step_fig)
     if "imm_step" in figures:
         say("IMM step: mavtrack and FilterPy's IMMEstimator on scenario 2's measurements")
-        figs["imm_step"] = imm_step_json(run_imm_step(scenario_inputs(cfg), sizes.step_repeats))
+        vsimm = Vsimm(cfg.filter.imm_params())  # the scenario's own, as method = "vsimm"
+        imm_fig = run_imm_step(scenario_inputs(cfg), sizes.step_repeats, vsimm)
+        figs["imm_step"] = imm_step_json(imm_fig)
     if "monte_carlo" in figures:
         say(f"Monte Carlo: {sizes.mc_runs} runs of scenario 2, batched and in peer loops")
         mc = run_monte_carlo(
@@ -106,7 +144,12 @@ def run_bench(
             sizes.mc_stonesoup_runs,
             peer_repeats=sizes.mc_peer_repeats,
         )
-        figs["monte_carlo"] = monte_carlo_json(mc)
+        say(f"Monte Carlo: the IMM and the VSIMM, {sizes.mc_runs} runs, and FilterPy's IMM loop")
+        more = run_monte_carlo_estimators(
+            cfg, sizes.mc_runs, sizes.mc_repeats, sizes.mc_imm_peer_runs,
+            peer_repeats=sizes.mc_peer_repeats,
+        )  # fmt: skip
+        figs["monte_carlo"] = monte_carlo_json(mc, more)
     if "service" in figures or "memory" in figures:
         say("service: serve and a bare pymavlink loop on loopback, latency, memory")
         svc = run_service_figure(sizes.service)
@@ -121,6 +164,25 @@ def run_bench(
                 cfg, Path(tmp) / "long.tlog", sizes.replay_duration_s, sizes.replay_rate_hz
             )
             figs["replay"] = replay_json(run_replay_figure(rec, sizes.replay_repeats))
+    if "replay_foreign" in figures:
+        with tempfile.TemporaryDirectory(prefix="mavtrack-bench-") as tmp:
+            log = foreign_log(Path(tmp))
+            say(f"replay of a foreign tlog ({log.source}, {log.records:,} records)")
+            figs["replay_foreign"] = foreign_json(run_foreign_figure(log, sizes.replay_repeats))
+    if "junk" in figures:
+        say(f"junk: {sizes.junk_datagrams} datagrams of each kind, codec and pymavlink's parser")
+        figs["junk"] = junk_json(run_junk_figure(sizes.junk_datagrams, sizes.junk_repeats))
+    if "scale" in figures:
+        sc = sizes.scale
+        say(f"scale: cost per measurement at {sc.tracks} tracks and {sc.vehicles} vehicles")
+        figs["scale"] = run_scale(sizes.scale)
+    if "footprint" in figures:
+        say("footprint: serve's start and idle memory beside a bare pymavlink process, --help")
+        figs["footprint"] = footprint_json(run_footprint(sizes.footprint))
+    if "monte_carlo_memory" in figures:
+        runs = ", ".join(f"{r:,}" for r in sizes.mc_memory_runs)
+        say(f"Monte Carlo memory: peak RSS of mavtrack scenario scenario2 --runs {runs}")
+        figs["monte_carlo_memory"] = mc_memory_json(run_mc_memory(sizes.mc_memory_runs))
     out["figures"] = figs
     out["targets"] = targets(figs)
     out["elapsed_s"] = time.perf_counter() - start
@@ -172,11 +234,41 @@ def imm_step_json(f: ImmStepFigure) -> dict[str, Any]:
         "median": median,
         "ratio": {"filterpy": median["mavtrack"] / median["filterpy"]},
         "agreement": {**f.agreement.as_dict(), "max_abs_mode_probability": f.max_abs_mu},
+        **(
+            {}
+            if "mavtrack_vsimm" not in median
+            else {
+                "ratio_vsimm": {"filterpy": median["mavtrack_vsimm"] / median["filterpy"]},
+                "vsimm_structure_changes": f.vsimm_switches,
+            }
+        ),
     }
 
 
-def monte_carlo_json(f: MonteCarloFigure) -> dict[str, Any]:
+def monte_carlo_json(
+    f: MonteCarloFigure, more: list[EstimatorMonteCarlo] | None = None
+) -> dict[str, Any]:
+    """The paper's filter's figure, with ``estimators``: every estimator's batch beside its
+    FilterPy loop (``paper`` the same numbers as the figure's own)."""
     median = {name: f.scaled_s(name) for name in ("mavtrack", "filterpy", "stonesoup")}
+    estimators: dict[str, Any] = {
+        "paper": {
+            "peer": "FilterPy EKF loop",
+            "median": {"mavtrack": median["mavtrack"], "filterpy": median["filterpy"]},
+            "ratio": {"filterpy": median["mavtrack"] / median["filterpy"]},
+            "peer_runs": f.filterpy_runs,
+        }
+    }
+    for e in more or []:
+        m = {"mavtrack": e.mavtrack.median_s, "filterpy": e.scaled_peer_s()}
+        estimators[e.name] = {
+            "peer": e.peer,
+            "median": m,
+            "ratio": {"filterpy": m["mavtrack"] / m["filterpy"]},
+            "peer_runs": e.peer_runs,
+            "repeats": {"mavtrack": e.mavtrack.repeats, "filterpy": e.peer_timing.repeats},
+            "agreement": None if e.agreement is None else e.agreement.as_dict(),
+        }
     return {
         "unit": f"s for {f.runs} runs of {f.steps} measurements",
         "runs": f.runs,
@@ -190,6 +282,7 @@ def monte_carlo_json(f: MonteCarloFigure) -> dict[str, Any]:
         "median": median,
         "ratio": {p: median["mavtrack"] / median[p] for p in ("filterpy", "stonesoup")},
         "agreement": {name: a.as_dict() for name, a in f.agreements.items()},
+        "estimators": estimators,
     }
 
 
@@ -250,13 +343,21 @@ def targets(figs: dict[str, Any]) -> list[dict[str, Any]]:
 
     if "filter_step" in figs:
         r = figs["filter_step"]["ratio"]
-        add("filter_step", "time ratio to FilterPy", r["filterpy"], "<= 1.0", r["filterpy"] <= 1)
+        add("filter_step", "time ratio to FilterPy", r["filterpy"], "<= 0.5", r["filterpy"] <= 0.5)
         speedup = 1.0 / r["stonesoup"]
         add("filter_step", "times faster than Stone Soup", speedup, ">= 20", speedup >= 20)
+    if "imm_step" in figs:
+        r = figs["imm_step"]["ratio"]["filterpy"]
+        add("imm_step", "time ratio to FilterPy's IMMEstimator", r, "<= 0.3", r <= 0.3)
     if "monte_carlo" in figs:
         mc = figs["monte_carlo"]
         speedup = 1.0 / mc["ratio"]["filterpy"]
         add("monte_carlo", "times faster than the FilterPy loop", speedup, ">= 20", speedup >= 20)
+        for name, e in mc.get("estimators", {}).items():
+            if name != "paper":  # the paper's is the row above
+                up = 1.0 / e["ratio"]["filterpy"]
+                add("monte_carlo", f"{name}: times faster than the {e['peer']}", up, ">= 20",
+                    up >= 20)  # fmt: skip
         if mc["runs"] == 1000:
             s = mc["median"]["mavtrack"]
             add("monte_carlo", "s for 1000 x 600 steps", s, "about 1 (<= 1.25)", s <= 1.25)
@@ -271,7 +372,34 @@ def targets(figs: dict[str, Any]) -> list[dict[str, Any]]:
     if "replay" in figs:
         ratio = figs["replay"]["ratio"]["bare_pymavlink"]
         add("replay", "share of the bare pymavlink parse", ratio, ">= 1/3", ratio >= 1 / 3)
+    if "replay_foreign" in figs:
+        ratio = figs["replay_foreign"]["ratio"]["bare_pymavlink"]
+        add("replay_foreign", "times the bare pymavlink parse's rate", ratio, "> 1", ratio > 1)
+    if "junk" in figs:
+        low = figs["junk"]["lowest_ratio"]
+        add("junk", "refusal rate over pymavlink's, lowest kind", low, ">= 1", low >= 1)
     if "memory" in figs:
         g = figs["memory"]["growth_mb"]
         add("memory", "peak RSS growth MB, long run over short", g, "<= 5", g <= 5.0)
+    if "scale" in figs:
+        sc = figs["scale"]
+        for key, what in (("tracks=", "tracks over 1"), ("vehicles=", "vehicles over 1")):
+            name, r = next((k, v) for k, v in sc["ratio"].items() if k.startswith(key))
+            what = f"us per measurement, {name.split('=')[1]} {what}"
+            add("scale", what, r, f"<= {FLAT_RATIO}", r <= FLAT_RATIO and sc["fused_all"])
+    if "footprint" in figs:
+        fp = figs["footprint"]["median"]
+        peak, start_s = fp["serve_idle_peak_mb"], fp["serve_start_s"]
+        add("footprint", "serve idle peak RSS MB (bytecode cached)", peak, "<= 80", peak <= 80)
+        add("footprint", "serve start to first HEARTBEAT s", start_s, "< 0.5", start_s < 0.5)
+    if "monte_carlo_memory" in figs:
+        mm = figs["monte_carlo_memory"]
+        (smallest, r), big = next(iter(mm["ratio"].items())), mm["largest"]
+        what = f"peak RSS at {big['runs']:,} runs over {smallest.split('=')[1]}"
+        ok = all(code == 0 for code in mm["exit_codes"].values())
+        add("monte_carlo_memory", what, r, f"<= {MC_FLAT_RATIO}", r <= MC_FLAT_RATIO and ok)
+        if big["runs"] >= 100_000:
+            mb = big["peak_mb"]
+            add("monte_carlo_memory", f"peak RSS MB at {big['runs']:,} runs", mb,
+                f"< {LARGEST_MB:g}", mb < LARGEST_MB and ok)  # fmt: skip
     return rows

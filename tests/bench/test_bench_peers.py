@@ -20,8 +20,10 @@ from mavtrack.bench.filterstep import (
     run_filter_step,
     scenario_inputs,
 )
+from mavtrack.bench.footprint import FootprintSizes
 from mavtrack.bench.montecarlo import run_monte_carlo
 from mavtrack.bench.peers import StoneSoupRunner
+from mavtrack.bench.scale import ScaleSizes
 from mavtrack.bench.service import ServiceSizes
 from mavtrack.config import ScenarioConfig
 
@@ -73,6 +75,7 @@ TINY = BenchSizes(
     mc_filterpy_runs=2,
     mc_stonesoup_runs=1,
     mc_peer_repeats=1,
+    mc_imm_peer_runs=1,
     service=ServiceSizes(
         targets=4,
         rounds=10,
@@ -85,6 +88,19 @@ TINY = BenchSizes(
     replay_duration_s=30.0,
     replay_rate_hz=5.0,
     replay_repeats=1,
+    junk_datagrams=20,
+    junk_repeats=1,
+    scale=ScaleSizes(
+        tracks=(1, 2),
+        vehicles=(1, 2),
+        vehicle_tracks=2,
+        block_measurements=4,
+        repeats=1,
+        over_bound=None,
+        loopback_tracks=(),
+    ),
+    footprint=FootprintSizes(repeats=1, idle_heartbeats=1),
+    mc_memory_runs=(2, 4),  # mavtrack scenario --runs 2, then 4
 )
 
 
@@ -111,19 +127,34 @@ def test_report_shape_on_a_tiny_run() -> None:
     assert 0 < svc["latency_ms"]["p50"] <= svc["latency_ms"]["p99"] <= svc["latency_ms"]["max"]
     rep = report["figures"]["replay"]
     assert rep["estimates"] == rep["recording"]["measurements"] == 151
+    foreign = report["figures"]["replay_foreign"]
+    assert foreign["tlog"]["source"] in ("shared", "generated")
+    assert 0 < foreign["unpacked_share"] < 0.5  # most records counted from their header
+    junk = report["figures"]["junk"]
+    assert set(junk["by_kind"]) == {"random", "text", "magic"}
+    assert junk["lowest_ratio"] == min(k["ratio"]["pymavlink"] for k in junk["by_kind"].values())
     mem = report["figures"]["memory"]
     assert mem["growth_mb"] == pytest.approx(mem["median"]["long"] - mem["median"]["short"])
     whats = [t["figure"] for t in report["targets"]]
-    untargeted = {"imm_step"}  # beyond the performance issue: a ratio, no target
-    assert set(whats) == set(FIGURES) - untargeted
+    assert set(whats) == set(FIGURES)  # every figure has a target (the IMM step's: <= 0.3)
     assert all(isinstance(t["met"], bool) for t in report["targets"])
     imm = report["figures"]["imm_step"]
     assert imm["agreement"]["ok"] and imm["agreement"]["max_abs_mode_probability"] < 1e-6
+    assert imm["ratio_vsimm"]["filterpy"] == pytest.approx(
+        imm["median"]["mavtrack_vsimm"] / imm["median"]["filterpy"]
+    )
+    estimators = report["figures"]["monte_carlo"]["estimators"]
+    assert set(estimators) == {"paper", "imm", "vsimm"}
+    assert estimators["imm"]["agreement"]["ok"] and estimators["vsimm"]["agreement"] is None
+    mc_targets = [t["what"] for t in report["targets"] if t["figure"] == "monte_carlo"]
+    assert [w.split(":")[0] for w in mc_targets if ":" in w] == ["imm", "vsimm"]
     assert imm["ratio"]["filterpy"] == pytest.approx(
         imm["median"]["mavtrack"] / imm["median"]["filterpy"]
     )
     table = format_table(report)
     for words in ("filter step", "IMM step", "Monte Carlo 2 x 601", "service capacity", "RSS"):
         assert words in table
-    assert len([line for line in table.splitlines() if line.startswith("| ")]) == 1 + 10 + 1 + 8
+    # figure rows + monte_carlo_memory's (+ the foreign replay's and 3 junk kinds'), target
+    # rows + its flatness (+ the foreign replay's and junk's)
+    assert len([line for line in table.splitlines() if line.startswith("| ")]) == 1 + 26 + 1 + 18
     assert np.isfinite(report["elapsed_s"])
