@@ -19,8 +19,8 @@ from mavtrack.bench.footprint import (
     footprint_json,
     run_footprint,
 )
-from mavtrack.bench.harness import targets
 from mavtrack.bench.report import format_table
+from mavtrack.bench.targets import targets
 from mavtrack.mavlink import Codec, dialect, target_measurement
 
 

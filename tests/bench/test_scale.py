@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from mavtrack.bench.harness import targets
 from mavtrack.bench.scale import (
     Case,
     ScaleSizes,
@@ -20,6 +19,7 @@ from mavtrack.bench.scale import (
     write_scale_figure,
 )
 from mavtrack.bench.scale_loopback import run_scale_loopback
+from mavtrack.bench.targets import targets
 from mavtrack.mavlink import TARGET_MEASUREMENT, Codec
 
 TINY = ScaleSizes(
