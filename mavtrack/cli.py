@@ -370,12 +370,39 @@ def _bench(args: argparse.Namespace) -> int:
     if missing:
         print(f"mavtrack bench needs {', '.join(missing)}: pip install '.[bench]'", file=sys.stderr)
         return 2
-    report = run_bench(args.quick, progress=lambda line: print(line, file=sys.stderr, flush=True))
-    report["command"] = "mavtrack bench" + (" --quick" if args.quick else "")
+    figures = tuple(args.figures) if args.figures else BENCH_FIGURES
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    report = run_bench(args.quick, figures=figures, progress=say)
+    report["command"] = (
+        "mavtrack bench"
+        + (" --quick" if args.quick else "")
+        + (f" --figures {','.join(args.figures)}" if args.figures else "")
+    )
     print(format_table(report))
     if args.json is not None:
         _write_json(args.json, report, allow_nan=True)
+    if args.plots is not None and "scale" in report["figures"]:
+        from .bench.scale import write_scale_figure
+
+        try:
+            say(f"wrote {write_scale_figure(report['figures']['scale'], args.plots / 'scale.png')}")
+        except RuntimeError as exc:  # matplotlib is an optional extra
+            say(f"bench: no figure: {exc}")
     return 0
+
+
+def _bench_figures(text: str) -> list[str]:
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in names if name not in BENCH_FIGURES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown figure {', '.join(unknown) or repr(text)}: one or more, comma separated, of "
+            + ", ".join(BENCH_FIGURES)
+        )
+    return names
 
 
 def _positive_int(text: str) -> int:
@@ -400,6 +427,13 @@ def _scenario_file(text: str) -> Path:
     except ScenarioNotFound as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
+
+# mavtrack.bench.harness.FIGURES, written out for the same reason (the harness imports the
+# filters and the peers); tests/test_lazy_imports.py checks the two agree
+BENCH_FIGURES: Final = (
+    *("filter_step", "imm_step", "monte_carlo", "service", "replay", "memory", "scale"),
+    *("replay_foreign", "junk", "footprint", "monte_carlo_memory"),
+)
 
 # mavtrack.sim.sensor_messages.SENSOR_MESSAGES, written out so that building the parser imports
 # no simulation (numpy, pydantic, the dialect); tests/test_lazy_imports.py checks the two agree
@@ -627,6 +661,18 @@ def build_parser() -> argparse.ArgumentParser:
     be = sub.add_parser("bench", help="benchmarks against FilterPy, Stone Soup and pymavlink")
     be.add_argument("--quick", action="store_true", help="smaller sizes (under two minutes)")
     be.add_argument("--json", type=Path, help="write the report as JSON here")
+    be.add_argument(
+        "--figures",
+        type=_bench_figures,
+        metavar="NAME[,NAME...]",
+        help=f"only these figures (default: all): {', '.join(BENCH_FIGURES)}",
+    )
+    be.add_argument(
+        "--plots",
+        type=Path,
+        metavar="DIR",
+        help="write the scale figure's curve here (scale.png; needs matplotlib)",
+    )
     be.set_defaults(func=_bench)
     return parser
 

@@ -14,7 +14,8 @@ import pytest
 
 import mavtrack.bench
 import mavtrack.mavlink
-from mavtrack.cli import SENSOR_MESSAGES
+from mavtrack.bench.harness import FIGURES
+from mavtrack.cli import BENCH_FIGURES, SENSOR_MESSAGES
 from mavtrack.sim.sensor_messages import SENSOR_MESSAGES as SIM_SENSOR_MESSAGES
 from tests.conftest import ROOT
 
@@ -128,3 +129,4 @@ def test_a_lazy_package_gives_every_exported_name_from_its_module(package: objec
 
 def test_the_cli_knows_every_sensor_message_form() -> None:
     assert SENSOR_MESSAGES == SIM_SENSOR_MESSAGES
+    assert BENCH_FIGURES == FIGURES

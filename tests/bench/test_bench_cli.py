@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+from pathlib import Path
+from typing import Any
 
 import pytest
 
 from mavtrack import bench
+from mavtrack.bench import scale
 from mavtrack.bench.loopback import percentile
 from mavtrack.bench.traffic import ESTIMATE_ID, MEASUREMENT_ID, make_traffic, message_id
 from mavtrack.cli import main
@@ -43,3 +47,37 @@ def test_percentile_interpolates() -> None:
     assert percentile([3.0, 1.0, 2.0, 4.0], 50) == 2.5
     assert percentile([1.0, 2.0], 100) == 2.0
     assert percentile([], 50) != percentile([], 50)  # NaN
+
+
+def test_bench_figures_names_what_it_takes(capsys: pytest.CaptureFixture[str]) -> None:
+    for bad in ("nosuch", "scale,nosuch", ","):
+        with pytest.raises(SystemExit) as exc:
+            main(["bench", "--figures", bad])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert "--figures" in err and "unknown figure" in err and "monte_carlo_memory" in err
+
+
+def test_bench_runs_only_the_figures_asked_and_writes_the_curve(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    seen: list[tuple[str, ...]] = []
+
+    def fake_run_bench(quick: bool, figures: tuple[str, ...], progress: object) -> dict[str, Any]:
+        seen.append(figures)
+        return {"figures": {"scale": {"tracks": [1]}}, "targets": []}
+
+    written: list[Path] = []
+    monkeypatch.setattr(bench, "missing_peers", lambda: [])
+    monkeypatch.setattr(bench, "run_bench", fake_run_bench)
+    monkeypatch.setattr(bench, "format_table", lambda report: "the table")
+    monkeypatch.setattr(scale, "write_scale_figure", lambda fig, path: written.append(path) or path)
+    out = tmp_path / "r.json"
+    args = ["bench", "--quick", "--figures", "scale,junk", "--json", str(out)]
+    assert main([*args, "--plots", str(tmp_path)]) == 0
+    assert seen == [("scale", "junk")] and written == [tmp_path / "scale.png"]
+    assert json.loads(out.read_text())["command"] == "mavtrack bench --quick --figures scale,junk"
+    captured = capsys.readouterr()
+    assert (
+        captured.out.startswith("the table\n") and f"wrote {tmp_path / 'scale.png'}" in captured.err
+    )
