@@ -2,7 +2,9 @@
 
 The service checks every track after every update, so one track's check is written in plain
 floats (:func:`healthy` on a (6,) state and (6, 6) covariance); anything else takes the numpy
-reference (:func:`healthy_reference`). The two decide alike (tests/filter/test_health.py).
+reference (:func:`healthy_reference`). The two decide alike (tests/filter/test_health.py)
+except on a P singular to rounding (a pivot that is 0 but for rounding, e.g. rank 5): there the
+pivot's sign is rounding, and the float order here is not LAPACK's, so either may say yes.
 """
 
 from __future__ import annotations

@@ -169,7 +169,7 @@ class Imm(OverModes):
             nus.append(nuj)
             ss.append(((a, b, cc), (b, d, e), (cc, e, f)))
             nises.append(nis_j)
-            log_ls.append(-0.5 * (nis_j + math.log(det)))
+            log_ls.append(-0.5 * (nis_j + _log(det)))
         x_upd = np.array(xs)
         p_upd = np.array(ps).reshape(n_modes, 6, 6)
         nu, s = np.array(nus), np.array(ss)
@@ -202,3 +202,10 @@ class Imm(OverModes):
 
     def mode_probabilities(self, state: ImmState) -> Array:
         return state.mode_probabilities
+
+
+def _log(value: float) -> float:
+    """``np.log`` for one float: -inf at 0 and NaN below (a singular S), never ValueError."""
+    if value > 0.0:
+        return math.log(value)
+    return -math.inf if value == 0.0 else math.nan

@@ -8,6 +8,8 @@ floats beside the stacked one; the two compute the same arithmetic and are teste
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .models import Array
@@ -43,7 +45,8 @@ def inverse_symmetric_3x3_one(a: float, b: float, c: float, d: float, e: float, 
     """:func:`inverse_symmetric_3x3` of one matrix given by its upper triangle, in floats."""
     i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
     i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
-    inv_det = 1.0 / (a * i00 + b * i01 + c * i02)
+    det = a * i00 + b * i01 + c * i02
+    inv_det = 1.0 / det if det != 0.0 else math.copysign(math.inf, det)  # numpy's 1/0: inf
     return (
         i00 * inv_det,
         i01 * inv_det,

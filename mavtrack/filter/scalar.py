@@ -23,6 +23,7 @@ printed); the two agree to rounding over whole scenario runs (tests/filter/test_
 
 from __future__ import annotations
 
+import math
 import struct
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -172,7 +173,10 @@ def update(
     # S^-1 by cofactors
     i00, i01, i02 = sd * sf - se * se, sc * se - sb * sf, sb * se - sc * sd
     i11, i12, i22 = sa * sf - sc * sc, sb * sc - sa * se, sa * sd - sb * sb
-    inv_det = 1.0 / (sa * i00 + sb * i01 + sc * i02)
+    det = sa * i00 + sb * i01 + sc * i02
+    # a singular S (det 0, or underflowed to 0) gives what numpy's division gives, inf and
+    # then NaN, never ZeroDivisionError: the caller's health check decides, as on the stack
+    inv_det = 1.0 / det if det != 0.0 else math.copysign(math.inf, det)
     i00 *= inv_det
     i01 *= inv_det
     i02 *= inv_det

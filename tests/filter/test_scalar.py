@@ -3,11 +3,13 @@ over whole scenario runs: estimates to 1e-9, every decision identical."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from mavtrack.config import ScenarioConfig
-from mavtrack.filter import PaperFilter, Report, range_bearing_elevation, relative_position
+from mavtrack.filter import Imm, PaperFilter, Report, range_bearing_elevation, relative_position
 from mavtrack.filter.measurement import Measurement
 from mavtrack.filter.models import relative_position_from_measurement
 from mavtrack.scenario_runs import measurement_covariances
@@ -125,3 +127,34 @@ def test_kept_floats_are_used_only_for_their_own_arrays() -> None:
     b = pf.predict(fresh, 1.0, np.zeros(3))
     np.testing.assert_array_equal(a.x, b.x)
     np.testing.assert_array_equal(a.p, b.p)
+
+
+SINGULAR = {
+    "S = 0": (np.diag([100.0] * 3 + [0.0] * 3), np.zeros((3, 3))),
+    "S = 1e-110 I (its determinant underflows)": (
+        np.block([[np.eye(3), np.zeros((3, 3))], [np.zeros((3, 3)), np.eye(3) * 1e-110]]),
+        np.eye(3) * 1e-110,
+    ),
+    "rank 2": (
+        np.block([[np.eye(3) * 100, np.zeros((3, 3))], [np.zeros((3, 3)), np.diag([1.0, 1, 0])]]),
+        np.diag([1.0, 1, 0]),
+    ),
+}
+
+
+@pytest.mark.parametrize("name", SINGULAR)
+def test_a_singular_s_gives_nan_as_the_stack_does_never_an_exception(name: str) -> None:
+    """The float kernels divide by det(S) and take its log: where numpy gives inf or NaN (and
+    the health check then refuses the track) they must too, not raise ZeroDivisionError or a
+    math domain error out of the estimator."""
+    p, cov = SINGULAR[name]
+    x = np.array([0.0, 0, 0, 1000.0, 2000.0, 100.0])
+    pos = np.array([1000.5, 2000.5, 100.5])
+    for est in (PaperFilter(), Imm()):
+        with np.errstate(all="ignore"):
+            _, one = est.update(est.start(x, p), relative_position(pos, cov))
+            _, many = est.update(
+                est.start(x[None], p[None]), relative_position(pos[None], cov[None])
+            )
+        fast, ref = float(one.nis), float(np.asarray(many.nis).ravel()[0])
+        assert math.isnan(fast) == math.isnan(ref), (type(est).__name__, fast, ref)
