@@ -210,10 +210,10 @@ def _chunked(
     modes = [len(c.filter.estimator().mode_names) for c in cfgs]
     if size is None:
         size = chunk_runs(times_s.size, max(modes), covariance=methods is not None)
-    bounds = chunk_bounds(runs, size)
-    tasks = [(cfg, seed, first, n, methods) for first, n in bounds]
+    tasks = ((cfg, seed, first, n, methods) for first, n in chunk_bounds(runs, size))
     study = [Accumulator() for _ in cfgs]
-    for (first, n), tallies in zip(bounds, run_in_order(run_chunk, tasks, scheduler), strict=True):
+    done = chunk_bounds(runs, size)  # the same bounds again, as the results come in
+    for (first, n), tallies in zip(done, run_in_order(run_chunk, tasks, scheduler), strict=True):
         for acc, t in zip(study, tallies, strict=True):
             acc.add(t)
         del tallies

@@ -20,7 +20,7 @@ either way the chunks' tallies come back in run order and are merged in it.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
 from .tally import BLOCK_RUNS
@@ -40,15 +40,16 @@ def chunk_runs(steps: int, modes: int = 0, covariance: bool = False) -> int:
     return BLOCK_RUNS * max(1, blocks)
 
 
-def chunk_bounds(runs: int, size: int) -> list[tuple[int, int]]:
-    """(first run, runs) of each chunk of ``size`` runs (a whole number of blocks)."""
+def chunk_bounds(runs: int, size: int) -> Iterator[tuple[int, int]]:
+    """(first run, runs) of each chunk of ``size`` runs (a whole number of blocks), made as
+    they are taken: a careless ``--runs 10**12`` costs no list of 5 * 10**9 bounds up front."""
     if size < 1 or size % BLOCK_RUNS:
         raise ValueError(f"a chunk holds whole blocks of {BLOCK_RUNS} runs, not {size}")
-    return [(first, min(size, runs - first)) for first in range(0, runs, size)]
+    return ((first, min(size, runs - first)) for first in range(0, runs, size))
 
 
 def run_in_order(
-    task: Callable[..., R], arguments: Sequence[tuple[Any, ...]], scheduler: str | None = None
+    task: Callable[..., R], arguments: Iterable[tuple[Any, ...]], scheduler: str | None = None
 ) -> Iterator[R]:
     """``task(*a)`` for each ``a``, yielded in order: here, or on the Dask scheduler at
     ``scheduler`` (an address such as ``tcp://10.0.0.5:8786``)."""

@@ -12,7 +12,7 @@ numpy or instruction set may round a transcendental function differently).
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
 R = TypeVar("R")
@@ -33,7 +33,7 @@ def missing_distributed() -> str | None:
 
 
 def on_cluster(
-    task: Callable[..., R], arguments: Sequence[tuple[Any, ...]], scheduler: str
+    task: Callable[..., R], arguments: Iterable[tuple[Any, ...]], scheduler: str
 ) -> Iterator[R]:
     """``task(*a)`` for each ``a`` on the cluster whose scheduler is at ``scheduler``, the
     results in order."""
@@ -52,7 +52,7 @@ def on_cluster(
 
 
 def _ordered(
-    client: Any, task: Callable[..., R], arguments: Sequence[tuple[Any, ...]]
+    client: Any, task: Callable[..., R], arguments: Iterable[tuple[Any, ...]]
 ) -> Iterator[R]:
     with client:
         threads = sum(client.nthreads().values()) or 1

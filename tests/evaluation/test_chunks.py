@@ -84,7 +84,8 @@ def test_tallies_merge_only_on_a_block_boundary(cfg: ScenarioConfig) -> None:
         merged([c, merged([c])])  # a study's tally, its blocks added up, is not a chunk's
     with pytest.raises(ValueError, match="whole blocks"):
         chunk_bounds(250, 150)
-    assert chunk_bounds(250, 100) == [(0, 100), (100, 100), (200, 50)]
+    assert list(chunk_bounds(250, 100)) == [(0, 100), (100, 100), (200, 50)]
+    assert next(chunk_bounds(10**15, 100)) == (0, 100)  # made as taken, no list up front
     assert pickle.loads(pickle.dumps(a)).histograms == a.histograms
 
 
