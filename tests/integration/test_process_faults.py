@@ -272,18 +272,26 @@ class Sink:
 
 
 FLOOD = 200_000
-FLOOD_RATE = 80_000  # datagrams/s, several times what the tracker processes (~20k/s here)
+FLOOD_RATE = 80_000  # datagrams/s of FRAMES_PER_DATAGRAM frames: many times what it decodes
 QUEUE_SIZE = 1000
+FRAMES_PER_DATAGRAM = 4  # 320,000 frames/s offered: many times what the tracker decodes
 
 
 def heartbeat_burst() -> list[bytes]:
-    """256 valid HEARTBEATs of an intruder (system 42), every sequence number."""
+    """256 datagrams of FRAMES_PER_DATAGRAM valid HEARTBEATs each of an intruder (system 42),
+    every sequence number: FLOOD_RATE of them is many times the frames/s the tracker decodes
+    (one HEARTBEAT a datagram, the service kept up with 80,000/s once it read its socket dry
+    per wake-up, and the test no longer overloaded anything)."""
     codec = Codec(42, 1)
     msg = dialect.MAVLink_heartbeat_message(
         type=dialect.MAV_TYPE_GCS, autopilot=dialect.MAV_AUTOPILOT_INVALID, base_mode=0,
         custom_mode=0, system_status=dialect.MAV_STATE_ACTIVE, mavlink_version=3,
     )  # fmt: skip
-    return [codec.encode(msg) for _ in range(256)]
+    frames = [codec.encode(msg) for _ in range(256 * FRAMES_PER_DATAGRAM)]
+    return [
+        b"".join(frames[i : i + FRAMES_PER_DATAGRAM])
+        for i in range(0, len(frames), FRAMES_PER_DATAGRAM)
+    ]
 
 
 def send_track(sock: socket.socket, port: int, codec: Codec, t0_s: float) -> int:
@@ -392,8 +400,9 @@ def test_overload_memory_bounded_service_responsive(flood: Flood) -> None:
 
 @pytest.mark.slow
 def test_overload_every_datagram_is_accounted_for(flood: Flood) -> None:
-    """The kernel's socket buffer is the first bound under a flood (asyncio reads one datagram
-    per loop iteration); its drops are read from /proc/net/udp, so nothing is lost uncounted."""
+    """The kernel's socket buffer is the first bound under a flood (the service reads it dry
+    at each wake-up while its queue has room); its drops are read from /proc/net/udp, so nothing
+    is lost uncounted."""
     link = flood.counters["links"]["in"]
     if link["datagrams_dropped_kernel"] is None:
         pytest.skip("this system does not report per-socket UDP drops (/proc/net/udp)")
