@@ -38,23 +38,25 @@ _covariance: Final = operator.itemgetter(*range(21))  # as pymavlink indexes: [0
 _modes: Final = operator.itemgetter(0, 1, 2, 3)
 
 
+_pack_estimate: Final[Callable[..., bytes]] = _ESTIMATE.unpacker.pack
+_pack_adsb: Final[Callable[..., bytes]] = _ADSB.unpacker.pack
+_pack_header: Final = _HEADER.pack
+_pack_crc: Final = _CRC.pack
+
+
 def _estimate_payload(m: Any) -> bytes:
-    return bytes(
-        _ESTIMATE.unpacker.pack(
-            m.time_usec, m.target_id, m.lat, m.lon, m.alt_m, m.vel_east_mps, m.vel_north_mps,
-            m.vel_up_mps, m.speed_mps, m.course_rad, *_covariance(m.covariance), m.nis,
-            m.window_statistic, m.update_count, *_modes(m.mode_probability), m.maneuver,
-            m.status,
-        )
+    return _pack_estimate(  # struct.pack gives bytes
+        m.time_usec, m.target_id, m.lat, m.lon, m.alt_m, m.vel_east_mps, m.vel_north_mps,
+        m.vel_up_mps, m.speed_mps, m.course_rad, *_covariance(m.covariance), m.nis,
+        m.window_statistic, m.update_count, *_modes(m.mode_probability), m.maneuver,
+        m.status,
     )  # fmt: skip
 
 
 def _adsb_payload(m: Any) -> bytes:
-    return bytes(
-        _ADSB.unpacker.pack(
-            m.ICAO_address, m.lat, m.lon, m.altitude, m.heading, m.hor_velocity, m.ver_velocity,
-            m.flags, m.squawk, m.altitude_type, m._callsign_raw, m.emitter_type, m.tslc,
-        )
+    return _pack_adsb(
+        m.ICAO_address, m.lat, m.lon, m.altitude, m.heading, m.hor_velocity, m.ver_velocity,
+        m.flags, m.squawk, m.altitude_type, m._callsign_raw, m.emitter_type, m.tslc,
     )  # fmt: skip
 
 
@@ -63,6 +65,7 @@ _PLANS: Final[dict[type, tuple[int, int, Callable[[Any], bytes]]]] = {
     _ESTIMATE: (_ESTIMATE.id, _ESTIMATE.crc_extra, _estimate_payload),
     _ADSB: (_ADSB.id, _ADSB.crc_extra, _adsb_payload),
 }
+_CRC_EXTRA_BYTES: Final = tuple(bytes((i,)) for i in range(256))
 _FAST: Final = dialect.WIRE_PROTOCOL_VERSION == "2.0"
 
 
@@ -73,18 +76,19 @@ def frame(mav: Any, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
     body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 drops trailing zeros, keeps one
     signing = mav.signing
     signed = bool(signing.sign_outgoing)
-    head = _HEADER.pack(
+    head = _pack_header(
         _MAGIC_V2, len(body), _IFLAG_SIGNED if signed else 0, 0, mav.seq, mav.srcSystem,
         mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16,
     )  # fmt: skip
     msgbuf = head + body
+    extra = _CRC_EXTRA_BYTES[crc_extra]
     if _mcrf4xx is not None:  # in one call: header and payload after the magic, CRC_EXTRA
-        checksum = _mcrf4xx(msgbuf[1:] + bytes((crc_extra,)), 0xFFFF)
+        checksum = _mcrf4xx(msgbuf[1:] + extra, 0xFFFF)
     else:
         crc = _x25crc(msgbuf[1:])
-        crc.accumulate(bytes((crc_extra,)))
+        crc.accumulate(extra)
         checksum = crc.crc
-    msgbuf += _CRC.pack(checksum)
+    msgbuf += _pack_crc(checksum)
     if signed:
         msgbuf += _SIGNATURE_HEAD.pack(signing.link_id, signing.timestamp)[:7]
         msgbuf += hashlib.sha256(signing.secret_key + msgbuf).digest()[:6]

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 from mavtrack.mavlink import Message
 
@@ -18,10 +19,15 @@ class FrameDecision:
 
     A rejected frame may still have estimates to send: an ``"outlier"`` measurement predicts
     its track without being fused; an ``"internal_error"`` has an ``internal_error`` event.
+
+    Nothing to send is the empty tuple: such a decision is immutable, so the pipeline hands out
+    one shared decision for each outcome that sends nothing and causes no event (an ignored
+    HEARTBEAT, a duplicate, an ownship fix that ages no track) instead of building one per
+    frame. A caller must not change the sequences it is given.
     """
 
-    messages: list[Message] = field(default_factory=list)  # to send, in order
-    estimates: list[Estimate] = field(default_factory=list)  # what the messages were built from
+    messages: Sequence[Message] = ()  # to send, in order
+    estimates: Sequence[Estimate] = ()  # what the messages were built from
     rejection: str | None = None
     ignored: str | None = None
     fused: bool = False  # its sender is one a link may answer

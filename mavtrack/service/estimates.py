@@ -84,7 +84,7 @@ _NAN_MODES: Final = (math.nan,) * MODE_PROBABILITY_LEN
 
 def estimate_message(e: Estimate) -> Message:
     """MAVTRACK_TRACK_ESTIMATE of an estimate (the fields of :func:`track_estimate`, built from
-    plain floats; ``tests/service/test_estimates_fast.py`` holds it equal to that builder)."""
+    plain floats; ``tests/service/test_hot_path_equal.py`` holds it equal to that builder)."""
     o = e.output
     ve, vn, vu = e.vel_local_enu_mps.tolist()
     p = np.asarray(o.p, dtype=np.float64)
@@ -93,7 +93,7 @@ def estimate_message(e: Estimate) -> Message:
     modes = o.mode_probabilities
     if len(modes) > MODE_PROBABILITY_LEN:
         raise ValueError(f"mode_probability needs {MODE_PROBABILITY_LEN} values, got {len(modes)}")
-    return dialect.MAVLink_mavtrack_track_estimate_message(
+    return _TRACK_ESTIMATE(
         e.time_usec,
         e.target_id,
         round(e.lat_deg * 1e7),
@@ -110,7 +110,7 @@ def estimate_message(e: Estimate) -> Message:
         o.statistic,
         int(o.status),
         o.update_count,
-        [*(float(v) for v in modes), *_NAN_MODES[len(modes) :]],
+        [*map(float, modes), *_NAN_MODES[len(modes) :]],
     )
 
 
@@ -134,23 +134,51 @@ def adsb_flags(e: Estimate) -> int:
     return int(flags)
 
 
+_TRACK_ESTIMATE: Final = dialect.MAVLink_mavtrack_track_estimate_message
+_ADSB_VEHICLE: Final = dialect.MAVLink_adsb_vehicle_message
+_GEOMETRIC: Final = dialect.ADSB_ALTITUDE_TYPE_GEOMETRIC
+_EMITTER_UAV: Final = dialect.ADSB_EMITTER_TYPE_UAV
+_SIMULATED: Final = int(dialect.ADSB_FLAGS_SIMULATED)
+_INITIATING: Final = TrackStatus.INITIATING
+_INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
+_TWO_PI: Final = 2.0 * math.pi
+
+
 def adsb_message(e: Estimate, cfg: TrackerConfig) -> Message:
-    """The estimate as ADS-B traffic, which QGroundControl and Mission Planner draw on a map."""
+    """The estimate as ADS-B traffic, which QGroundControl and Mission Planner draw on a map.
+
+    Its first form (keyword arguments, :func:`_clamp`, :func:`adsb_flags`) is kept as the
+    reference in ``tests/service/test_hot_path_equal.py``, which holds the two equal, clamps and
+    refusals included; here the same fields in the same order, the clamps written out."""
     ve, vn, vu = e.vel_local_enu_mps.tolist()
-    return dialect.MAVLink_adsb_vehicle_message(
-        ICAO_address=cfg.service.adsb_icao_base + e.target_id % OWN_ICAO_SPAN,
-        lat=round(e.lat_deg * 1e7),
-        lon=round(e.lon_deg * 1e7),
-        altitude_type=dialect.ADSB_ALTITUDE_TYPE_GEOMETRIC,
-        altitude=_clamp(round(e.alt_m * 1000.0), -(2**31), 2**31 - 1),
-        heading=round(math.degrees(_course_rad(ve, vn)) * 100.0) % 36000,
-        hor_velocity=_clamp(round(math.hypot(ve, vn) * 100.0), 0, 65535),
-        ver_velocity=_clamp(round(vu * 100.0), -32768, 32767),
-        callsign=f"TGT{e.target_id % 100000:05d}".encode(),
-        emitter_type=dialect.ADSB_EMITTER_TYPE_UAV,
-        tslc=_clamp(math.ceil(e.age_s), 0, 255),  # a GCS drops traffic older than ~15 s
-        flags=adsb_flags(e),
-        squawk=0,
+    target_id = e.target_id
+    o = e.output
+    lat = round(e.lat_deg * 1e7)
+    lon = round(e.lon_deg * 1e7)
+    altitude = round(e.alt_m * 1000.0)
+    heading = round(math.degrees(math.atan2(ve, vn) % _TWO_PI) * 100.0) % 36000
+    hor = round(math.hypot(ve, vn) * 100.0)
+    ver = round(vu * 100.0)
+    tslc = math.ceil(e.age_s)  # a GCS drops traffic older than ~15 s
+    flags = ADSB_POSITION_FLAGS
+    if o.status is not _INITIATING and o.update_count >= 2:  # velocity_estimated
+        flags |= ADSB_VELOCITY_FLAGS
+    if e.simulated:
+        flags |= _SIMULATED
+    return _ADSB_VEHICLE(
+        cfg.service.adsb_icao_base + target_id % OWN_ICAO_SPAN,
+        lat,
+        lon,
+        _GEOMETRIC,
+        _INT32_MIN if altitude < _INT32_MIN else _INT32_MAX if altitude > _INT32_MAX else altitude,
+        heading,
+        0 if hor < 0 else 65535 if hor > 65535 else hor,
+        -32768 if ver < -32768 else 32767 if ver > 32767 else ver,
+        f"TGT{target_id % 100000:05d}".encode(),
+        _EMITTER_UAV,
+        0 if tslc < 0 else 255 if tslc > 255 else tslc,
+        int(flags),
+        0,
     )
 
 

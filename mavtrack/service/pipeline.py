@@ -17,14 +17,13 @@ import math
 from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
 from mavtrack.attitude import Vec3, rotate
 from mavtrack.config import TrackerConfig, ValidationConfig
 from mavtrack.filter.measurement import Measurement, range_bearing_elevation, relative_position
-from mavtrack.filter.models import measurement_noise
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import TARGET_MEASUREMENT, Frame, MeasurementFlags, Message
 from mavtrack.ownship import OwnshipFix, OwnshipHistory, OwnshipRefusal
@@ -67,6 +66,8 @@ from .track_table import InputKey, TrackKey, TrackTables
 
 OWNSHIP = "GLOBAL_POSITION_INT"
 _USED = frozenset((OWNSHIP, TARGET_MEASUREMENT, *STANDARD_INPUTS, *POINTING_INPUTS))
+_FUSED: Final = FrameDecision(fused=True)  # fused, nothing to send, no event: one shared
+_MAX_SHARED: Final = 1024  # shared decisions kept per table (ignored kinds, rejection reasons)
 
 
 @dataclass
@@ -78,6 +79,9 @@ class Vehicle:
     pointing: Pointing
     last_heard_s: float | None = None  # the receiver's clock (None: no clock)
     newest_fix_heard_s: float | None = None  # when the newest ownship fix came, same clock
+    # the last observer rotation worked out for this vehicle (see _observer_rotation): the
+    # frame, the observer position's exact bits, the rotation (read-only)
+    rotation_memo: tuple[LocalFrame, bytes, np.ndarray] | None = None
 
     @property
     def ownship(self) -> OwnshipHistory:
@@ -113,7 +117,10 @@ class TrackerPipeline:
         # what happened to tracks and vehicles beyond the per-frame accounting
         self.lifecycle: Counter[str] = Counter()
         self.estimates_sent = 0
-        self._rotation_memo: tuple[LocalFrame, bytes, np.ndarray] | None = None
+        # the decisions that send nothing and cause no event, one per kind and shared (they
+        # are immutable): an ignored or early-rejected frame allocates nothing of its own
+        self._ignored_decisions: dict[str, FrameDecision] = {}
+        self._rejected_decisions: dict[str, FrameDecision] = {}
 
     # -- accounting ------------------------------------------------------------------------
 
@@ -159,16 +166,16 @@ class TrackerPipeline:
         src.received += 1
         if self.allowed and key not in self.allowed:
             src.ignored["source_not_allowed"] += 1
-            return FrameDecision(ignored="source_not_allowed")
+            return self._ignored_decision("source_not_allowed")
         refused = self.binding.check(key, address, 0.0 if now_s is None else now_s)
         if refused is not None:
             src.rejected[refused] += 1
-            return FrameDecision(rejection=refused)
+            return self._rejected_decision(refused)
         name = frame.name
         ignored = self._ignored(key, name, frame)  # reads the message only if it must
         if ignored is not None:
             src.ignored[ignored] += 1
-            return FrameDecision(ignored=ignored)
+            return self._ignored_decision(ignored)
         events: list[Event] = []  # this frame's, returned with its decision
         try:
             if name == OWNSHIP:
@@ -187,15 +194,21 @@ class TrackerPipeline:
             self.sources.fused(key, src, name)
         else:
             src.rejected[reason] += 1
+        if not estimates:
+            if not events:  # the common outcomes without estimates: a shared decision
+                return _FUSED if reason is None else self._rejected_decision(reason)
+            return FrameDecision(rejection=reason, fused=reason is None, events=tuple(events))
         out: list[Message] = []
         for e in estimates:
             try:
-                out += [estimate_message(e), adsb_message(e, self.cfg)]
+                track_estimate, adsb = estimate_message(e), adsb_message(e, self.cfg)
             except (ValueError, OverflowError, TypeError) as exc:
                 self.lifecycle["estimate_build_errors"] += 1
                 detail = f"{type(exc).__name__}: {exc}"
                 events.append(Event("estimate_not_built", key, e.target_id, 0.0, detail))
                 continue
+            out.append(track_estimate)
+            out.append(adsb)
             self.estimates_sent += 1
         return FrameDecision(
             messages=out,
@@ -204,6 +217,22 @@ class TrackerPipeline:
             fused=reason is None,
             events=tuple(events),
         )
+
+    def _ignored_decision(self, kind: str) -> FrameDecision:
+        decision = self._ignored_decisions.get(kind)
+        if decision is None:
+            decision = FrameDecision(ignored=kind)
+            if len(self._ignored_decisions) < _MAX_SHARED:
+                self._ignored_decisions[kind] = decision
+        return decision
+
+    def _rejected_decision(self, reason: str) -> FrameDecision:
+        decision = self._rejected_decisions.get(reason)
+        if decision is None:
+            decision = FrameDecision(rejection=reason)
+            if len(self._rejected_decisions) < _MAX_SHARED:
+                self._rejected_decisions[reason] = decision
+        return decision
 
     def _ignored(self, key: tuple[int, int], name: str, frame: Frame) -> str | None:
         """What a frame is, when it is nothing the tracker uses (counted as ignored). Only
@@ -359,32 +388,34 @@ class TrackerPipeline:
         frame = self.frame
 
         def measure() -> Measurement:
-            rotation = self._observer_rotation(frame, own.position_enu_m)
+            rotation = self._observer_rotation(v, frame, own.position_enu_m)
             z = np.array([m.range_m, m.bearing_rad, m.elevation_rad], dtype=np.float64)
-            r = measurement_noise(m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
+            r = measurement_noise_fast(m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
             return range_bearing_elevation(z, r, rotation)
 
-        simulated = bool(int(m.flags) & MeasurementFlags.SIMULATED)  # the standard inputs: never
+        simulated = bool(int(m.flags) & _SIMULATED)  # the standard inputs: never
         return self._fuse(
             key, v, m.target_id, time_s, m.time_usec, own.position_enu_m, measure, events,
             simulated=simulated,
         )  # fmt: skip
 
-    def _observer_rotation(self, frame: LocalFrame, observer_enu_m: np.ndarray) -> np.ndarray:
+    def _observer_rotation(
+        self, v: Vehicle, frame: LocalFrame, observer_enu_m: np.ndarray
+    ) -> np.ndarray:
         """C at the observer: the tracker's ENU into the observer's local ENU (the sensor's).
 
-        The last one is kept (read-only): a sensor's measurements of one instant (a scan, a
-        camera frame) share the observer's position, so its geodetic position and rotation are
-        worked out once; the key is the position's exact bits, so a hit returns what the same
-        computation would."""
+        Each vehicle keeps its last one (read-only): a sensor's measurements of one instant (a
+        scan, a camera frame) share the observer's position, so its geodetic position and
+        rotation are worked out once, however the vehicles' measurements interleave; the key
+        is the position's exact bits, so a hit returns what the same computation would."""
         key = observer_enu_m.tobytes()
-        memo = self._rotation_memo
+        memo = v.rotation_memo
         if memo is not None and memo[0] is frame and memo[1] == key:
             return memo[2]
         obs_lat, obs_lon, _ = frame.to_geodetic(observer_enu_m)
         rotation = frame.rotation_to_local(obs_lat, obs_lon)
         rotation.setflags(write=False)
-        self._rotation_memo = (frame, key, rotation)
+        v.rotation_memo = (frame, key, rotation)
         return rotation
 
     def _standard(
@@ -586,28 +617,50 @@ def invalid_measurement(m: Message, limits: ValidationConfig | None = None) -> s
     a sigma of 1e30 or of 1e-30 would otherwise reach the filter and overflow its estimate.
     """
     lim = limits if limits is not None else ValidationConfig()
-    values = (m.range_m, m.bearing_rad, m.elevation_rad)
-    sigmas = (m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
+    rng, brg, elev = m.range_m, m.bearing_rad, m.elevation_rad  # each field read once
+    rng_s, brg_s, elev_s = m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad
     if m.target_id >= RESERVED_TARGET_ID_BASE:  # the standard inputs' tracks on the wire
         return "target_id_reserved"
-    if not all(math.isfinite(v) for v in (*values, *sigmas)):
+    finite = math.isfinite
+    if not (
+        finite(rng) and finite(brg) and finite(elev)
+        and finite(rng_s) and finite(brg_s) and finite(elev_s)
+    ):  # fmt: skip
         return "not_finite"
-    if m.range_m <= 0.0:
+    if rng <= 0.0:
         return "range_not_positive"
-    if m.range_m > lim.max_range_m:
+    if rng > lim.max_range_m:
         return "range_beyond_limit"
-    if abs(m.bearing_rad) > 2.0 * math.pi:
+    if abs(brg) > _TWO_PI:
         return "bearing_out_of_range"
-    if abs(m.elevation_rad) > math.pi / 2:
+    if abs(elev) > _HALF_PI:
         return "elevation_out_of_range"
-    if min(sigmas) <= 0.0:
+    if rng_s <= 0.0 or brg_s <= 0.0 or elev_s <= 0.0:  # all finite: min(sigmas) <= 0
         return "sigma_not_positive"
-    if m.range_sigma_m < lim.min_range_sigma_m or min(sigmas[1:]) < lim.min_angle_sigma_rad:
+    min_angle = lim.min_angle_sigma_rad
+    if rng_s < lim.min_range_sigma_m or brg_s < min_angle or elev_s < min_angle:
         return "sigma_below_sensor_limit"
-    if (
-        m.range_sigma_m > lim.max_range_m
-        or m.bearing_sigma_rad > math.pi
-        or m.elevation_sigma_rad > math.pi / 2
-    ):
+    if rng_s > lim.max_range_m or brg_s > math.pi or elev_s > _HALF_PI:
         return "sigma_beyond_limit"
     return None
+
+
+_TWO_PI: Final = 2.0 * math.pi
+_HALF_PI: Final = math.pi / 2
+_SIMULATED: Final = int(MeasurementFlags.SIMULATED)
+
+
+def measurement_noise_fast(
+    range_sigma_m: float, bearing_sigma_rad: float, elevation_sigma_rad: float
+) -> np.ndarray:
+    """:func:`mavtrack.filter.models.measurement_noise` (the reference), the same diagonal
+    float64 R built from one nested tuple (``np.diag`` of a list costs three times as much);
+    ``tests/service/test_hot_path_equal.py`` holds the two equal bit for bit."""
+    return np.array(
+        (
+            (range_sigma_m**2, 0.0, 0.0),
+            (0.0, bearing_sigma_rad**2, 0.0),
+            (0.0, 0.0, elevation_sigma_rad**2),
+        ),
+        dtype=np.float64,
+    )

@@ -120,15 +120,18 @@ class TrackerService:
 
     def send(self, message: Message, out: Link) -> None:
         """Encode and send one message; one that cannot be encoded is counted, never raised."""
-        try:
-            raw = self.encode(message)
+        try:  # self.encode, written out
+            raw = self.codec.encode(message)
+            if self.tlog is not None:
+                self.record(raw)
         except ValueError as exc:  # a field beyond its wire type: nothing in it is sent
             name = str(message.get_type())
             self.encode_errors[name] += 1
             self.log.log(f"encode:{name}", f"cannot send {name}: {exc}", self._clock_s())
             return
-        if self._outbox is not None:
-            self._outbox.append((out, raw))
+        outbox = self._outbox
+        if outbox is not None:
+            outbox.append((out, raw))
         else:
             out.send(raw)
 
@@ -165,16 +168,20 @@ class TrackerService:
         """Run one frame through the pipeline and send what it gives; True if it was fused
         (its sender is one a ``udpin`` link may answer)."""
         now_s = self._clock_s()
-        self.record(frame.raw)
+        if self.tlog is not None:
+            self.record(frame.raw)
         decision = self.pipeline.handle(frame, address, now_s)
-        for message in decision.messages:
-            self.send(message, out)
+        if decision.messages:
+            send = self.send
+            for message in decision.messages:
+                send(message, out)
         why = decision.rejection
         if why is not None:
             src = f"{frame.system_id}/{frame.component_id}"
             self.log.log(why, f"rejected {frame.name} from {src}: {why}", now_s)
-        for event in decision.events:  # one line per kind per interval
-            self.log.log(f"event:{event.kind}", f"event {event}", now_s)
+        if decision.events:
+            for event in decision.events:  # one line per kind per interval
+                self.log.log(f"event:{event.kind}", f"event {event}", now_s)
         return decision.fused
 
     def process_datagram(self, data: bytes, out: Link, address: Address | None = None) -> bool:

@@ -188,7 +188,8 @@ class TrackTables:
         return sorted((k for t in self._tables.values() for k in t.ids()), key=_order)
 
     def get(self, target_id: TrackKey) -> Track | None:
-        table = self._table(target_id)
+        # _table, written out (once per measurement)
+        table = self._tables.get("" if isinstance(target_id, int) else target_id.kind)
         return None if table is None else table.get(target_id)
 
     def add(self, target_id: TrackKey, track: Track) -> tuple[TrackKey, Track] | None:
@@ -200,7 +201,7 @@ class TrackTables:
         return table.add(target_id, track)
 
     def measured(self, target_id: TrackKey) -> None:
-        table = self._table(target_id)
+        table = self._tables.get("" if isinstance(target_id, int) else target_id.kind)
         if table is not None:
             table.measured(target_id)
 

@@ -59,7 +59,7 @@ def test_a_rejected_measurement_returns_the_reason_and_nothing_to_send(
     d = p.handle(one(measurement_frame(uav, 1.0, None, **override)))
     assert d.rejection == reason
     assert not d.fused and d.ignored is None
-    assert d.messages == [] and d.estimates == [] and d.events == ()
+    assert len(d.messages) == len(d.estimates) == 0 and d.events == ()
     assert p.sources[(1, 1)].rejected == {reason: 1}
 
 
@@ -130,7 +130,7 @@ def test_an_estimate_that_cannot_be_built_is_in_the_estimates_not_the_messages(
 
     monkeypatch.setattr(pipeline_module, "estimate_message", overflow)
     d = p.handle(one(measurement_frame(uav, 1.0, None)))
-    assert d.fused and len(d.estimates) == 1 and d.messages == []
+    assert d.fused and len(d.estimates) == 1 and len(d.messages) == 0
     assert [e.kind for e in d.events] == ["track_started", "estimate_not_built"]
     assert d.events[-1].detail == "OverflowError: cannot convert float infinity to integer"
 
@@ -168,4 +168,25 @@ def test_a_decision_is_frozen() -> None:
     d = FrameDecision(rejection="duplicate")
     with pytest.raises(dataclasses.FrozenInstanceError):
         d.rejection = None  # type: ignore[misc]
-    assert d.messages == [] and d.estimates == [] and d.events == () and not d.fused
+    assert len(d.messages) == len(d.estimates) == 0 and d.events == () and not d.fused
+
+
+def test_the_decisions_that_send_nothing_are_shared_and_still_counted() -> None:
+    # an ignored kind, an early rejection and a fused fix without events: one object each,
+    # handed out again; every frame still counted once; a decision with events is its own
+    p, uav, home = TrackerPipeline(TrackerConfig()), Codec(1, 1), ("127.0.0.1", 40001)
+    hb = dialect.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+    first, again = (p.handle(one(uav.encode(hb)), home, 0.0) for _ in range(2))
+    assert first is again and first == FrameDecision(ignored="HEARTBEAT")
+    away = ("127.0.0.1", 40002)
+    wrong = [p.handle(one(ownship_frame(uav, 0.0)), away, 0.0) for _ in range(2)]
+    assert wrong[0] is wrong[1] and wrong[0] == FrameDecision(rejection="source_address_mismatch")
+    fixes = [p.handle(one(ownship_frame(uav, k / 5)), home, k / 5) for k in range(4)]
+    assert fixes[1] is fixes[2] is fixes[3] and fixes[1] == FrameDecision(fused=True)
+    started = p.handle(one(measurement_frame(uav, 0.6, None, target_id=3)), home, 0.6)
+    assert started.events and started.fused and started is not fixes[1]
+    src = p.sources[(1, 1)]
+    assert (src.received, src.ignored["HEARTBEAT"], src.rejected["source_address_mismatch"]) == (
+        9, 2, 2,
+    )  # fmt: skip
+    assert src.reconciles()

@@ -151,7 +151,7 @@ def test_a_bug_in_handling_one_frame_is_a_counted_rejection(monkeypatch) -> None
     monkeypatch.setattr(Track, "process", boom)
     (frame,) = frames(measurement_frame(uav, 5.2, None))
     decision = p.handle(frame)
-    assert decision.messages == [] and decision.rejection == "internal_error"
+    assert len(decision.messages) == 0 and decision.rejection == "internal_error"
     c = p.sources[(1, 1)]
     assert c.rejected["internal_error"] == 1 and c.reconciles()
     assert decision.events[-1].kind == "internal_error"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import random
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -24,7 +25,8 @@ from hypothesis import strategies as st
 from mavtrack import geodesy
 from mavtrack import ownship as ownship_mod
 from mavtrack.bench.traffic import make_traffic
-from mavtrack.config import TrackerConfig
+from mavtrack.config import TrackerConfig, ValidationConfig
+from mavtrack.filter.models import measurement_noise
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import Codec, dialect, track_estimate
 from mavtrack.mavlink import codec as codec_mod
@@ -35,6 +37,7 @@ from mavtrack.service import estimates
 from mavtrack.service import pipeline as pipeline_mod
 from mavtrack.service.estimates import Estimate
 from mavtrack.service.serve import TrackerService
+from mavtrack.service.standard_inputs import RESERVED_TARGET_ID_BASE
 from mavtrack.track_status import TrackStatus
 from mavtrack.tracker import TrackOutput
 
@@ -109,9 +112,68 @@ def adsb_message_reference(e: Estimate, cfg: TrackerConfig):
     )
 
 
-def observer_rotation_reference(self, frame: LocalFrame, observer_enu_m: np.ndarray) -> np.ndarray:
+def invalid_measurement_reference(m, lim: ValidationConfig) -> str | None:
+    values = (m.range_m, m.bearing_rad, m.elevation_rad)
+    sigmas = (m.range_sigma_m, m.bearing_sigma_rad, m.elevation_sigma_rad)
+    if m.target_id >= RESERVED_TARGET_ID_BASE:
+        return "target_id_reserved"
+    if not all(math.isfinite(v) for v in (*values, *sigmas)):
+        return "not_finite"
+    if m.range_m <= 0.0:
+        return "range_not_positive"
+    if m.range_m > lim.max_range_m:
+        return "range_beyond_limit"
+    if abs(m.bearing_rad) > 2.0 * math.pi:
+        return "bearing_out_of_range"
+    if abs(m.elevation_rad) > math.pi / 2:
+        return "elevation_out_of_range"
+    if min(sigmas) <= 0.0:
+        return "sigma_not_positive"
+    if m.range_sigma_m < lim.min_range_sigma_m or min(sigmas[1:]) < lim.min_angle_sigma_rad:
+        return "sigma_below_sensor_limit"
+    if (
+        m.range_sigma_m > lim.max_range_m
+        or m.bearing_sigma_rad > math.pi
+        or m.elevation_sigma_rad > math.pi / 2
+    ):
+        return "sigma_beyond_limit"
+    return None
+
+
+def observer_rotation_reference(
+    self, v, frame: LocalFrame, observer_enu_m: np.ndarray
+) -> np.ndarray:
     obs_lat, obs_lon, _ = frame.to_geodetic(observer_enu_m)
     return frame.rotation_to_local(obs_lat, obs_lon)
+
+
+# -- validation and the measurement noise --------------------------------------------------------
+
+edge = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -0.0, 1e-9, 1e-4, 1e-3, 0.1, 1.0, math.pi, 2 * math.pi, 7.0, 1e6]),
+)
+
+
+@settings(max_examples=1000)
+@given(
+    st.integers(0, 2**32 - 1), edge, edge, edge, edge, edge, edge,
+    st.sampled_from([None, ValidationConfig(), ValidationConfig(max_range_m=50.0)]),
+)  # fmt: skip
+def test_validation_equals_the_reference(tid, rng, brg, elev, rs, bs, es, lim) -> None:
+    m = SimpleNamespace(
+        target_id=tid, range_m=rng, bearing_rad=brg, elevation_rad=elev,
+        range_sigma_m=rs, bearing_sigma_rad=bs, elevation_sigma_rad=es,
+    )  # fmt: skip
+    want = invalid_measurement_reference(m, lim if lim is not None else ValidationConfig())
+    assert pipeline_mod.invalid_measurement(m, lim) == want
+
+
+@given(st.floats(0.0, 1e30), st.floats(0.0, 10.0), st.floats(0.0, 10.0))
+def test_measurement_noise_equals_the_reference_bit_for_bit(a, b, c) -> None:
+    fast, ref = pipeline_mod.measurement_noise_fast(a, b, c), measurement_noise(a, b, c)
+    assert fast.dtype == ref.dtype and fast.shape == ref.shape
+    assert fast.tobytes() == ref.tobytes()
 
 
 # -- frames ---------------------------------------------------------------------------------------
@@ -234,6 +296,43 @@ def test_estimate_builders_refuse_what_the_reference_refuses() -> None:
         assert str(got.value) == str(want.value)
 
 
+extreme = st.one_of(
+    st.floats(-1e12, 1e12), st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0])
+)
+
+
+@settings(max_examples=300)
+@given(
+    st.integers(0, 2**32 - 1), extreme, extreme, extreme, st.tuples(extreme, extreme, extreme),
+    extreme, st.booleans(), st.integers(0, 3), st.sampled_from(list(TrackStatus)),
+)  # fmt: skip
+def test_adsb_builder_clamps_and_refuses_as_the_reference(
+    tid, lat_deg, lon_deg, alt_m, vel, age_s, simulated, updates, status
+) -> None:
+    # beyond every clamp (altitude, speeds, tslc), at NaN and infinity: the same message and
+    # bytes, or the same exception
+    out = _replace(_output(np.random.default_rng(1), 0), status=status, update_count=updates)
+    e = Estimate(tid, 1, out, lat_deg, lon_deg, alt_m, np.array(vel), age_s, simulated)
+    cfg = TrackerConfig()
+    try:
+        want = adsb_message_reference(e, cfg)
+    except Exception as exc:
+        with pytest.raises(type(exc)) as got:
+            estimates.adsb_message(e, cfg)
+        assert str(got.value) == str(exc)
+        return
+    new = estimates.adsb_message(e, cfg)
+    assert _same(_fields(new), _fields(want))
+    mav, ref_mav = dialect.MAVLink(None, 1, 191), dialect.MAVLink(None, 1, 191)
+    try:
+        ref_raw = bytes(want.pack(ref_mav))
+    except Exception as exc:  # a latitude beyond int32: refused by both packers alike
+        with pytest.raises(type(exc)):
+            codec_mod.pack_message(new, mav)
+        return
+    assert codec_mod.pack_message(new, mav) == ref_raw
+
+
 def _replace(out: TrackOutput, **kw) -> TrackOutput:
     from dataclasses import replace
 
@@ -283,6 +382,12 @@ def _reference_paths(monkeypatch: pytest.MonkeyPatch) -> None:
     )
     monkeypatch.setattr(codec_mod, "pack_message", lambda m, mav: bytes(m.pack(mav)))
     monkeypatch.setattr(ownship_mod, "hermite", hermite_reference)
+    monkeypatch.setattr(pipeline_mod, "measurement_noise_fast", measurement_noise)
+    monkeypatch.setattr(
+        pipeline_mod,
+        "invalid_measurement",
+        lambda m, lim=None: invalid_measurement_reference(m, lim or ValidationConfig()),
+    )
 
 
 @pytest.mark.parametrize("traffic", ["scenario", "bench"])

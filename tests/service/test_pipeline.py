@@ -153,7 +153,7 @@ def test_other_messages_are_ignored_and_counted() -> None:
     pipeline = TrackerPipeline(TrackerConfig())
     hb = dialect.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3)
     for f in frames(Codec(1, 1).encode(hb)):
-        assert pipeline.handle(f).messages == []
+        assert len(pipeline.handle(f).messages) == 0
     assert pipeline.sources[(1, 1)].ignored == {"HEARTBEAT": 1}
 
 
