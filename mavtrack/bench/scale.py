@@ -106,6 +106,9 @@ class NullLink:
     def pending(self) -> int:
         return 0
 
+    def take_waiting(self, limit: int) -> int:
+        return 0
+
     def answer(self, addr: Address) -> bool:
         return True
 

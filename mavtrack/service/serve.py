@@ -38,6 +38,10 @@ from .links import Link, describe_open, open_option_link
 from .pipeline import TrackerPipeline
 
 YIELD_EVERY = 64  # frames (or datagrams of junk) between yields to the loop (heartbeats, ...)
+# at the stop, what waits in the input socket's kernel buffer is read and processed too, up to
+# this many datagrams: a 4 MiB buffer holds a few thousand; a flood that goes on cannot hold
+# the stop for longer than this many datagrams' work
+STOP_READ_DATAGRAMS = 65_536
 
 
 class RateLimitedLog:
@@ -124,7 +128,7 @@ class TrackerService:
             raw = self.codec.encode(message)
             if self.tlog is not None:
                 self.record(raw)
-        except ValueError as exc:  # a field beyond its wire type: nothing in it is sent
+        except (ValueError, IndexError) as exc:  # a field beyond its type, an array too short
             name = str(message.get_type())
             self.encode_errors[name] += 1
             self.log.log(f"encode:{name}", f"cannot send {name}: {exc}", self._clock_s())
@@ -241,12 +245,22 @@ async def _receive(service: TrackerService, inbound: Link, outbound: Link) -> No
             data, address = await inbound.recv()
             service.hold_sends()
             answered = False
-            for frame in service.decode(data):
+            frames = service.decode(data)
+            for i, frame in enumerate(frames):
                 answered = service.process_frame(frame, address, outbound) or answered
                 n += 1
                 if n % YIELD_EVERY == 0:
                     service.flush()
-                    await asyncio.sleep(0)  # stay responsive under a flood: heartbeats, signals
+                    try:
+                        await asyncio.sleep(0)  # stay responsive under a flood: heartbeats, ...
+                    except asyncio.CancelledError:
+                        # the stop: this datagram is off the queue, so the stop's drain of the
+                        # queue never sees the rest of its frames: they are processed here
+                        for rest in frames[i + 1 :]:
+                            answered = service.process_frame(rest, address, outbound) or answered
+                        if answered:
+                            service.answer(inbound, address)
+                        raise
                     service.hold_sends()
             n += 1  # a datagram of junk is work too
             if answered:
@@ -355,10 +369,18 @@ async def run_service(
                     for task in tasks:
                         task.cancel()
             finally:
-                # what is already queued is still processed: nothing received is lost at stop
-                while inbound.pending():
-                    data, address = await inbound.recv()
-                    service.process_datagram(data, outbound, address)
+                # what is already queued is still processed, and what the kernel already holds
+                # for the socket (up to STOP_READ_DATAGRAMS, should a flood go on): nothing
+                # that had reached the host before the stop is lost
+                budget = STOP_READ_DATAGRAMS
+                while True:
+                    while inbound.pending():
+                        data, address = await inbound.recv()
+                        service.process_datagram(data, outbound, address)
+                    got = inbound.take_waiting(budget) if budget > 0 else 0
+                    if not got:
+                        break
+                    budget -= got
                 while outbound.pending():
                     data, _ = await outbound.recv()
                     service.discard_output_packet(data)

@@ -79,6 +79,12 @@ class ReceivingLink:
     def pending(self) -> int:
         return len(self._queue)
 
+    def take_waiting(self, limit: int) -> int:
+        """Read what already waits for this link below the queue (a socket's kernel buffer)
+        into the queue, at most ``limit`` packets and the queue's room; how many were read.
+        For the stop: a link that reads by itself (a stream's reader task) has nothing such."""
+        return 0
+
     def _enqueue(self, packet: bytes, addr: Address) -> None:
         self.counters.datagrams_received += 1
         if len(self._queue) >= self._queue_size:
@@ -242,17 +248,28 @@ class UdpLink(ReceivingLink):
         self._enqueue(data, addr)
         self._drain()
 
+    def take_waiting(self, limit: int) -> int:
+        """:meth:`ReceivingLink.take_waiting`: the datagrams the kernel holds for the socket,
+        read without waiting (the stop reads it dry this way, a bounded number at a time)."""
+        before = self.counters.datagrams_received
+        self._read_waiting(min(limit, self._queue_size - len(self._queue)))
+        return self.counters.datagrams_received - before
+
     def _drain(self) -> None:
         """What else waits on the socket, into the queue: at most :data:`DRAIN_PER_WAKEUP`
         datagrams and no more than leaves one place free in the queue (the rest waits in the
         kernel's buffer, whose drops are counted too). A socket error is kept, as asyncio's
         would be."""
+        # one place left for asyncio's own read at the next readiness, which may come before
+        # the owner has taken anything: the drain itself never makes the queue drop
+        self._read_waiting(min(DRAIN_PER_WAKEUP, self._queue_size - len(self._queue) - 1))
+
+    def _read_waiting(self, count: int) -> None:
+        """Up to ``count`` datagrams from the socket into the queue, without waiting."""
         raw = self._raw
         if raw is None or self._transport is None or self._transport.is_closing():
             return
-        # one place left for asyncio's own read at the next readiness, which may come before
-        # the owner has taken anything: the drain itself never makes the queue drop
-        for _ in range(min(DRAIN_PER_WAKEUP, self._queue_size - len(self._queue) - 1)):
+        for _ in range(count):
             try:
                 data, addr = raw.recvfrom(MAX_DATAGRAM_BYTES)
             except (BlockingIOError, InterruptedError):
