@@ -1,17 +1,17 @@
 """Monte Carlo memory: the peak RSS of ``mavtrack scenario scenario2 --runs R`` against R.
 
-Each size is one child process, ``python -m mavtrack scenario scenario2 --runs R --seed 1
---json F`` (the study a chunk of runs at a time, as a user runs it); its peak RSS is the
-kernel's high-water mark (VmHWM), as ``wait4`` reports it when the child exits, beside the
-child's wall time. Bytecode is cached first (in a temporary PYTHONPYCACHEPREFIX, as an
-installed package has it): compiling the MAVLink dialect without it peaks above the study
-itself and would hide it. Memory is flat when the largest study's peak is within 1.25x the
-smallest's.
+Each size is one child process, ``mavtrack scenario scenario2 --runs R --seed 1 --json F``
+(the study a chunk of runs at a time, as a user runs it). Its peak RSS is the high-water mark
+of the child's own memory (VmHWM, which the child writes when it is done:
+:mod:`mavtrack.bench.child_peak`; ``wait4``'s figure carries a large parent's size across
+``exec``), beside the child's wall time. Bytecode is cached first (in a temporary
+PYTHONPYCACHEPREFIX, as an installed package has it): compiling the MAVLink dialect without
+it peaks above the study itself and would hide it. Memory is flat when the largest study's
+peak is within 1.25x the smallest's.
 """
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile
@@ -38,14 +38,16 @@ class MemorySample:
 def measure(runs: int, workdir: Path, env: dict[str, str]) -> MemorySample:
     """One child process's peak RSS and wall time for ``runs`` runs."""
     out = workdir / f"scenario_{runs}.json"
-    argv = [sys.executable, "-m", "mavtrack", "scenario", SCENARIO, "--runs", str(runs)]
-    argv += ["--seed", "1", "--json", str(out)]
+    peak = workdir / f"scenario_{runs}.peak_kb"
+    argv = [sys.executable, "-m", "mavtrack.bench.child_peak", str(peak)]
+    argv += ["scenario", SCENARIO, "--runs", str(runs), "--seed", "1", "--json", str(out)]
     start = time.perf_counter()
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    _, status, usage = os.wait4(proc.pid, 0)
+    code = subprocess.run(
+        argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, check=False
+    ).returncode
     seconds = time.perf_counter() - start
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return MemorySample(runs, usage.ru_maxrss / 1024.0, seconds, proc.returncode)
+    peak_kb = int(peak.read_text(encoding="ascii")) if code == 0 and peak.exists() else 0
+    return MemorySample(runs, peak_kb / 1024.0, seconds, code)
 
 
 def run_mc_memory(sizes: tuple[int, ...]) -> list[MemorySample]:
