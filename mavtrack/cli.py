@@ -388,6 +388,7 @@ def _bench(args: argparse.Namespace) -> int:
         from .bench.scale import write_scale_figure
 
         try:
+            args.plots.mkdir(parents=True, exist_ok=True)  # as every --plots: made if needed
             say(f"wrote {write_scale_figure(report['figures']['scale'], args.plots / 'scale.png')}")
         except RuntimeError as exc:  # matplotlib is an optional extra
             say(f"bench: no figure: {exc}")

@@ -152,11 +152,17 @@ def format_stages(f: StageFigure) -> str:
     return "\n".join(lines)
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mavtrack.bench.stages", description=__doc__)
-    parser.add_argument("--targets", type=int, default=100)
-    parser.add_argument("--rounds", type=int, default=50)
-    parser.add_argument("--repeats", type=int, default=5)
+    for name, default in (("--targets", 100), ("--rounds", 50), ("--repeats", 5)):
+        parser.add_argument(name, type=_positive_int, default=default)
     args = parser.parse_args(argv)
     print(format_stages(run_stages(args.targets, args.rounds, args.repeats)))
     return 0

@@ -81,3 +81,19 @@ def test_bench_runs_only_the_figures_asked_and_writes_the_curve(
     assert (
         captured.out.startswith("the table\n") and f"wrote {tmp_path / 'scale.png'}" in captured.err
     )
+
+
+def test_bench_plots_makes_its_directory(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """The figure comes after a long run: a --plots directory not there yet is made, as every
+    other --plots does, rather than losing the figure to a FileNotFoundError."""
+    monkeypatch.setattr(bench, "missing_peers", lambda: [])
+    monkeypatch.setattr(
+        bench, "run_bench", lambda quick, figures, progress: {"figures": {"scale": {}}}
+    )
+    monkeypatch.setattr(bench, "format_table", lambda report: "the table")
+    monkeypatch.setattr(
+        scale, "write_scale_figure", lambda fig, path: path.write_bytes(b"") or path
+    )
+    out = tmp_path / "not" / "yet"
+    assert main(["bench", "--quick", "--figures", "scale", "--plots", str(out)]) == 0
+    assert (out / "scale.png").exists()

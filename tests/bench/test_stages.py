@@ -3,7 +3,9 @@ there (a rename would silently drop a stage otherwise), the timers come off, the
 
 from __future__ import annotations
 
-from mavtrack.bench.stages import STAGES, format_stages, run_stages, timed_stages
+import pytest
+
+from mavtrack.bench.stages import STAGES, format_stages, main, run_stages, timed_stages
 
 
 def test_every_stage_names_a_function_the_service_calls() -> None:
@@ -26,3 +28,10 @@ def test_a_tiny_profile_sees_the_filter_and_adds_up_to_its_total() -> None:
         assert f.stages_us[stage] > 0, stage
     assert abs(sum(f.stages_us.values()) - f.total_us) < 1e-6 * f.total_us
     assert "| filter step |" in format_stages(f)
+
+
+def test_the_command_refuses_sizes_below_one(capsys: pytest.CaptureFixture[str]) -> None:
+    for flag in ("--targets", "--rounds", "--repeats"):
+        with pytest.raises(SystemExit) as exc:
+            main([flag, "0"])
+        assert exc.value.code == 2 and "must be >= 1" in capsys.readouterr().err
