@@ -207,9 +207,9 @@ def _chunked(
         raise ValueError(f"runs must be >= 1, got {runs}")
     cfgs = _study_cfgs(cfg, methods)
     times_s = measurement_times_s(cfg)
-    modes = [len(c.filter.estimator().mode_names) for c in cfgs]
+    mode_names = [c.filter.estimator().mode_names for c in cfgs]
     if size is None:
-        size = chunk_runs(times_s.size, max(modes), covariance=methods is not None)
+        size = chunk_runs(times_s.size, max(map(len, mode_names)), covariance=methods is not None)
     tasks = ((cfg, seed, first, n, methods) for first, n in chunk_bounds(runs, size))
     study = [Accumulator() for _ in cfgs]
     done = chunk_bounds(runs, size)  # the same bounds again, as the results come in
@@ -221,8 +221,8 @@ def _chunked(
             on_step(RUNS, first + n, runs)
     intervals = maneuver_intervals_s(cfg)
     return [
-        finish(acc.tally(), c, seed, times_s, intervals, c.filter.estimator().mode_names)
-        for acc, c in zip(study, cfgs, strict=True)
+        finish(acc.tally(), c, seed, times_s, intervals, names)
+        for acc, c, names in zip(study, cfgs, mode_names, strict=True)
     ]
 
 

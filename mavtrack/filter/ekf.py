@@ -125,7 +125,7 @@ def _update_one(x_pred: Array, p_pred: Array, measurement: Measurement) -> Updat
     z, r, model = measurement
     z0, z1, z2 = z.tolist()
     xs, ps = scalar.floats(x_pred, p_pred, None)
-    x, p, nu, (a, b, c, d, e, f), nis = scalar.update(xs, ps, (z0, z1, z2), r, model)
+    x, p, nu, (a, b, c, d, e, f), nis, _ = scalar.update(xs, ps, (z0, z1, z2), r, model)
     s = np.array([[a, b, c], [b, d, e], [c, e, f]])
     out = scalar.arrays(x, p)
     return Update(out.x_array, out.p_array, np.array(nu), s, np.asarray(nis))

@@ -160,10 +160,9 @@ class Imm(OverModes):
         mode_ps = prior.mode_p.reshape(n_modes, 36).tolist()
         xs, ps, nus, ss, nises, log_ls = [], [], [], [], [], []
         for j in range(n_modes):
-            xj, pj, nuj, (a, b, cc, d, e, f), nis_j = scalar.update(
+            xj, pj, nuj, (a, b, cc, d, e, f), nis_j, det = scalar.update(
                 tuple(mode_xs[j]), tuple(mode_ps[j]), (z0, z1, z2), r, model
             )
-            det = a * (d * f - e * e) - b * (b * f - cc * e) + cc * (b * e - cc * d)
             xs.append(xj)
             ps.append(pj)
             nus.append(nuj)

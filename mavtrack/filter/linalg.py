@@ -67,14 +67,6 @@ def quadratic_form_3(inv: Sym3, v0: float, v1: float, v2: float) -> float:
     )
 
 
-def det_symmetric_3x3_one(s: Array) -> float:
-    """det S of one symmetric 3x3 matrix, from its upper triangle (the one-track path of
-    :func:`log_det_spd`)."""
-    (a, b, c), (_, d, e), (_, _, f) = s.tolist()
-    det: float = a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d)
-    return det
-
-
 def log_det_spd(s: Array) -> Array:
     """log det S of a symmetric positive definite matrix or stack (..., n, n)."""
     return np.asarray(np.linalg.slogdet(s)[1], dtype=np.float64)

@@ -87,8 +87,7 @@ def statistic(state: Window) -> Array:
 
 def declared(state: Window, thresholds: Array) -> BoolArray:
     """True where ``d >= c`` for the degrees of freedom the window holds."""
-    c = thresholds[np.maximum(state.filled, 1) - 1]
-    return np.asarray((statistic(state) >= c) & (state.filled > 0))
+    return evaluate(state, thresholds)[2]
 
 
 def evaluate(state: Window, thresholds: Array) -> tuple[Array, Array, BoolArray]:
@@ -102,5 +101,4 @@ def evaluate(state: Window, thresholds: Array) -> tuple[Array, Array, BoolArray]
 
 def threshold_ratio(state: Window, thresholds: Array) -> Array:
     """d / c: at or above 1 the test declares (PX4's test ratio); 0 for an empty window."""
-    c = thresholds[np.maximum(state.filled, 1) - 1]
-    return np.asarray(np.where(state.filled > 0, statistic(state) / c, 0.0), dtype=np.float64)
+    return evaluate(state, thresholds)[1]

@@ -82,11 +82,7 @@ class PaperFilter:
             w = inflated if _flag(state.maneuver) else nominal
             d = observer_displacement_enu_m
             d0, d1, d2 = (d if type(d) is np.ndarray else np.asarray(d, dtype=np.float64)).tolist()
-            kept = state.floats
-            if kept is not None and kept.x_array is x and kept.p_array is state.p:
-                xs, ps = kept.x, kept.p
-            else:
-                xs, ps = scalar.floats(x, state.p, None)
+            xs, ps = scalar.floats(x, state.p, state.floats)
             kept = scalar.arrays(*scalar.predict_paper(xs, ps, dt_s, w, (d0, d1, d2)))
             return _new(
                 FilterState, (kept.x_array, kept.p_array, state.window, state.maneuver, kept)
@@ -122,12 +118,8 @@ class PaperFilter:
         params = self.params
         z, r, model = measurement
         z0, z1, z2 = z.tolist()
-        kept = prior.floats
-        if kept is not None and kept.x_array is prior.x and kept.p_array is prior.p:
-            xs, ps = kept.x, kept.p
-        else:
-            xs, ps = scalar.floats(prior.x, prior.p, None)
-        x1, p1, _, _, nis = scalar.update(xs, ps, (z0, z1, z2), r, model)
+        xs, ps = scalar.floats(prior.x, prior.p, prior.floats)
+        x1, p1, _, _, nis, _ = scalar.update(xs, ps, (z0, z1, z2), r, model)
         gated = nis > params.gate_nis and not _flag(prior.maneuver)
         window, statistic, declared, ratio = maneuver.push_one(prior.window, nis, params.thresholds)
         flag = TRUE if declared else FALSE

@@ -132,8 +132,12 @@ def update(
     z: tuple[float, float, float],
     r: Array,
     model: MeasurementModel,
-) -> tuple[Vec6, Mat6, tuple[float, float, float], tuple[float, ...], float]:
-    """(44)-(46): (x, P, nu, S as (a, b, c, d, e, f) its upper triangle, NIS)."""
+) -> tuple[Vec6, Mat6, tuple[float, float, float], tuple[float, ...], float, float]:
+    """(44)-(46): (x, P, nu, S as (a, b, c, d, e, f) its upper triangle, NIS, det S).
+
+    S^-1 and the NIS are :func:`.linalg.inverse_symmetric_3x3_one` and
+    :func:`.linalg.quadratic_form_3` written in line (two calls fewer per update).
+    """
     (a00, a01, a02, b00, b01, b02,
      _, a11, a12, b10, b11, b12,
      _, _, a22, b20, b21, b22,
@@ -318,4 +322,4 @@ def update(
         q04, q14, q24, q34, q44, q45,
         q05, q15, q25, q35, q45, q55,
     )  # fmt: skip
-    return x_post, p_post, (n0, n1, n2), (sa, sb, sc, sd, se, sf), nis
+    return x_post, p_post, (n0, n1, n2), (sa, sb, sc, sd, se, sf), nis, det
