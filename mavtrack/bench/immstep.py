@@ -72,10 +72,7 @@ class MavtrackImmRunner:
         return xs, ps, mus
 
     def time_all(self) -> None:
-        inp, est, dts, ms = self.inputs, self.estimator, self.dts, self.measurements
-        state = est.start(inp.x0, inp.p0)
-        for k in inp.steps:
-            state, _ = est.update(est.predict(state, dts[k], inp.displacement_enu_m[k]), ms[k])
+        _run_steps(self.inputs, self.estimator, self.dts, self.measurements)
 
 
 class MavtrackVsimmRunner:
@@ -100,10 +97,15 @@ class MavtrackVsimmRunner:
         return n
 
     def time_all(self) -> None:
-        inp, est, dts, ms = self.inputs, self.estimator, self.dts, self.measurements
-        state = est.start(inp.x0, inp.p0)
-        for k in inp.steps:
-            state, _ = est.update(est.predict(state, dts[k], inp.displacement_enu_m[k]), ms[k])
+        _run_steps(self.inputs, self.estimator, self.dts, self.measurements)
+
+
+def _run_steps(inputs: StepInputs, est: Any, dts: Any, ms: Any) -> None:
+    """One-track ``predict`` + ``update`` of ``est`` over every step (what both mavtrack
+    runners time)."""
+    state = est.start(inputs.x0, inputs.p0)
+    for k in inputs.steps:
+        state, _ = est.update(est.predict(state, dts[k], inputs.displacement_enu_m[k]), ms[k])
 
 
 class FilterPyImmRunner:

@@ -20,3 +20,9 @@ def interleaved(jobs: list[tuple[Callable[[], object], int, int]]) -> list[Timin
             if round_ < n:
                 out.extend(measure(fn, 1, warmup=0).seconds)
     return [Timing(tuple(s)) for s in seconds]
+
+
+def measure_in_turn(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, Timing]:
+    """:func:`interleaved` by name: each function timed once per round, no warm-up."""
+    found = interleaved([(fn, repeats, 0) for fn in fns.values()])
+    return dict(zip(fns, found, strict=True))

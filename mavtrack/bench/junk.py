@@ -27,7 +27,7 @@ from typing import Any
 
 from mavtrack.mavlink import Codec, dialect
 
-from .replay import measure_in_turn
+from .interleave import measure_in_turn
 from .timing import Timing
 
 KINDS = ("random", "text", "magic")

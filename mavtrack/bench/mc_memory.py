@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mavtrack.progress import FORCE_ENV
+
 from .footprint import bytecode_env
 
 SCENARIO = "scenario2"
@@ -53,7 +55,7 @@ def measure(runs: int, workdir: Path, env: dict[str, str]) -> MemorySample:
 def run_mc_memory(sizes: tuple[int, ...]) -> list[MemorySample]:
     """Every size, smallest first, after a run that caches the bytecode."""
     with tempfile.TemporaryDirectory(prefix="mavtrack-mc-memory-") as tmp:
-        env = {**bytecode_env("warm", Path(tmp) / "pycache"), "MAVTRACK_PROGRESS": "0"}
+        env = {**bytecode_env("cached", Path(tmp) / "pycache"), FORCE_ENV: "0"}
         measure(1, Path(tmp), env)
         return [measure(runs, Path(tmp), env) for runs in sorted(sizes)]
 

@@ -18,7 +18,6 @@ timed in turn, repeat by repeat, so that both see the same load.
 from __future__ import annotations
 
 import random
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,7 +27,8 @@ from mavtrack.mavlink import Codec, TlogWriter, dialect
 from mavtrack.mavlink.codec import packet_length
 from mavtrack.mavlink.tlog import TIMESTAMP
 
-from .timing import Timing, measure
+from .interleave import measure_in_turn
+from .timing import Timing
 
 EPOCH_USEC = 1_700_000_000_000_000  # the recording's wall clock at the sim's t = 0
 
@@ -108,15 +108,6 @@ def run_replay_figure(recording: Recording, repeats: int) -> ReplayFigure:
     if estimates[0] != recording.measurements:
         raise AssertionError(f"replay gave {estimates[0]} estimates for {recording.measurements}")
     return ReplayFigure(recording, timings["replay"], timings["bare"], estimates[0])
-
-
-def measure_in_turn(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, Timing]:
-    """Each function timed once per repeat, in turn (``measure`` for each, interleaved)."""
-    seconds: dict[str, list[float]] = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            seconds[name] += measure(fn, 1, warmup=0).seconds
-    return {name: Timing(tuple(s)) for name, s in seconds.items()}
 
 
 # the shared test data, beside the repository (../shared/data), when it is there

@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from mavtrack.cli import _positive_int
 from mavtrack.config import TrackerConfig
 from mavtrack.frames import LocalFrame
 from mavtrack.mavlink import codec
@@ -150,13 +151,6 @@ def format_stages(f: StageFigure) -> str:
     for stage, us in f.stages_us.items():
         lines.append(f"| {stage} | {us:.1f} | {us / f.total_us:.0%} |")
     return "\n".join(lines)
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,6 +21,7 @@ import struct
 from collections.abc import Callable
 from typing import Any, Final
 
+from mavtrack.mavlink.fastpath import crc16
 from mavtrack.mavlink.generated import mavtrack as dialect
 
 _HEADER: Final = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id
@@ -28,9 +29,6 @@ _CRC: Final = struct.Struct("<H")
 _SIGNATURE_HEAD: Final = struct.Struct("<BQ")  # link id, timestamp (48 bits used: [:7])
 _MAGIC_V2: Final = 0xFD
 _IFLAG_SIGNED: Final = dialect.MAVLINK_IFLAG_SIGNED
-_x25crc = dialect.x25crc
-# pymavlink's own choice of CRC: fastcrc's CRC-16/MCRF4XX (the X.25 CRC) where installed
-_mcrf4xx: Final[Callable[[bytes, int], int] | None] = getattr(dialect, "mcrf4xx", None)
 
 _ESTIMATE = dialect.MAVLink_mavtrack_track_estimate_message
 _ADSB = dialect.MAVLink_adsb_vehicle_message
@@ -82,12 +80,9 @@ def frame(mav: Any, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
     )  # fmt: skip
     msgbuf = head + body
     extra = _CRC_EXTRA_BYTES[crc_extra]
-    if _mcrf4xx is not None:  # in one call: header and payload after the magic, CRC_EXTRA
-        checksum = _mcrf4xx(msgbuf[1:] + extra, 0xFFFF)
-    else:
-        crc = _x25crc(msgbuf[1:])
-        crc.accumulate(extra)
-        checksum = crc.crc
+    # in one call: header and payload after the magic, then CRC_EXTRA; the decoder's CRC (C:
+    # fastcrc where installed, else binascii), not pymavlink's pure-Python X.25 fallback
+    checksum = crc16(msgbuf[1:] + extra, 0xFFFF)
     msgbuf += _pack_crc(checksum)
     if signed:
         msgbuf += _SIGNATURE_HEAD.pack(signing.link_id, signing.timestamp)[:7]

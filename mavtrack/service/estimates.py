@@ -34,7 +34,6 @@ ADSB_VELOCITY_FLAGS = (
     | dialect.ADSB_FLAGS_VALID_VELOCITY
     | dialect.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
 )
-ADSB_FLAGS = ADSB_POSITION_FLAGS | ADSB_VELOCITY_FLAGS  # a track with a velocity, not simulated
 
 
 @dataclass(frozen=True)
@@ -67,10 +66,6 @@ def locate(
     lat, lon, alt = frame.to_geodetic_point(oe + rx, on + ry, ou + rz)
     vel_local = np.array(frame.to_local_vector(lat, lon, (vx, vy, vz)))
     return Estimate(target_id, time_usec, out, lat, lon, alt, vel_local, age_s, simulated)
-
-
-def course_rad(vel_enu: np.ndarray) -> float:
-    return _course_rad(float(vel_enu[0]), float(vel_enu[1]))
 
 
 def _course_rad(east: float, north: float) -> float:

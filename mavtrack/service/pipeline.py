@@ -219,20 +219,10 @@ class TrackerPipeline:
         )
 
     def _ignored_decision(self, kind: str) -> FrameDecision:
-        decision = self._ignored_decisions.get(kind)
-        if decision is None:
-            decision = FrameDecision(ignored=kind)
-            if len(self._ignored_decisions) < _MAX_SHARED:
-                self._ignored_decisions[kind] = decision
-        return decision
+        return _shared(self._ignored_decisions, kind, ignored=kind)
 
     def _rejected_decision(self, reason: str) -> FrameDecision:
-        decision = self._rejected_decisions.get(reason)
-        if decision is None:
-            decision = FrameDecision(rejection=reason)
-            if len(self._rejected_decisions) < _MAX_SHARED:
-                self._rejected_decisions[reason] = decision
-        return decision
+        return _shared(self._rejected_decisions, reason, rejection=reason)
 
     def _ignored(self, key: tuple[int, int], name: str, frame: Frame) -> str | None:
         """What a frame is, when it is nothing the tracker uses (counted as ignored). Only
@@ -607,6 +597,17 @@ class TrackerPipeline:
             self.frame, target_id, time_usec, out, observer_enu_m, simulated=track.simulated
         )
         return ("outlier" if out.gated else None), [estimate]
+
+
+def _shared(table: dict[str, FrameDecision], key: str, **fields: Any) -> FrameDecision:
+    """The one decision of ``table`` for ``key`` (made on first use; at most _MAX_SHARED are
+    kept, the rest made each time): an outcome that sends nothing need not be built per frame."""
+    decision = table.get(key)
+    if decision is None:
+        decision = FrameDecision(**fields)
+        if len(table) < _MAX_SHARED:
+            table[key] = decision
+    return decision
 
 
 def invalid_measurement(m: Message, limits: ValidationConfig | None = None) -> str | None:

@@ -124,10 +124,8 @@ class TrackerService:
 
     def send(self, message: Message, out: Link) -> None:
         """Encode and send one message; one that cannot be encoded is counted, never raised."""
-        try:  # self.encode, written out
-            raw = self.codec.encode(message)
-            if self.tlog is not None:
-                self.record(raw)
+        try:
+            raw = self.encode(message)
         except (ValueError, IndexError) as exc:  # a field beyond its type, an array too short
             name = str(message.get_type())
             self.encode_errors[name] += 1
@@ -172,8 +170,7 @@ class TrackerService:
         """Run one frame through the pipeline and send what it gives; True if it was fused
         (its sender is one a ``udpin`` link may answer)."""
         now_s = self._clock_s()
-        if self.tlog is not None:
-            self.record(frame.raw)
+        self.record(frame.raw)
         decision = self.pipeline.handle(frame, address, now_s)
         if decision.messages:
             send = self.send

@@ -114,13 +114,12 @@ def test_same_errors_as_pymavlink() -> None:
 
 
 def test_pure_python_crc_gives_the_same_frames(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Without fastcrc (pymavlink's pure-Python X.25), the same bytes."""
-    from mavtrack.mavlink import fastpack
+    """Without fastcrc (the CRC then in binascii), the same bytes."""
+    from mavtrack.mavlink import fastpack, fastpath
 
     rng = random.Random(3)
     messages = [_estimate(rng) for _ in range(20)] + [_adsb(rng) for _ in range(20)]
     with_fast = [pack_message(m, _mav(True)) for m in messages]
-    monkeypatch.setattr(fastpack, "_mcrf4xx", None)
-    monkeypatch.setattr(fastpack, "_x25crc", dialect._x25crc_slow)
+    monkeypatch.setattr(fastpack, "crc16", fastpath.crc16_binascii)
     assert [pack_message(m, _mav(True)) for m in messages] == with_fast
     assert with_fast == [bytes(m.pack(_mav(True))) for m in messages]
